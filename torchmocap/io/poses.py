@@ -35,6 +35,8 @@ def save_pose_sequence(path: str | Path, seq: PoseSequence) -> None:
 
 def load_pose_sequence(path: str | Path) -> PoseSequence:
     path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"pose file {path} not found")
     try:
         d = np.load(path, allow_pickle=False)
     except (OSError, ValueError) as e:

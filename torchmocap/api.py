@@ -1,0 +1,179 @@
+"""Python API mirroring the command line (``torchmocap <command>``): one function per command."""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .body import BodyModel, PoseSpace, available_dof_sets, load_dof_set
+from .body.kinematics_fast import FastKinematics
+from .body.outer import OuterShape, body_mesh
+from .cameras.camera import CameraRig
+from .cameras.rigs import ceiling_rig, circle_rig
+from .errors import InputError
+from .io.calibration import load_cameras, save_cameras
+from .io.poses import PoseSequence, export_bvh, export_kitchen_csv, load_pose_sequence, save_pose_sequence
+
+
+def builtin_motion(model: BodyModel, frames: int = 75, fps: float = 25.0) -> torch.Tensor:
+    """A short built-in motion needing no data: stepping in place while raising the arms and
+    turning slowly.  Returns ``(frames, 87)`` full poses standing on the floor (z = 0)."""
+    t = model.tables
+    tt = torch.arange(frames, dtype=torch.float64) / fps
+    p = torch.zeros(frames, model.full_dim, dtype=torch.float64)
+
+    def put(part, axis, values):
+        p[:, 3 + 3 * t.part_index(part) + "tnb".index(axis)] = values
+
+    w = 2 * math.pi * 0.8
+    put("BEC", "t", 0.4 * torch.sin(2 * math.pi * tt / (frames / fps)))
+    for side, phase in (("L", 0.0), ("R", math.pi)):
+        lift = torch.clamp(torch.sin(w * tt + phase), min=0)
+        put(f"OS{side}", "b", 0.9 * lift)
+        put(f"US{side}", "n", 1.4 * lift)
+        put(f"OA{side}", "b", 0.6 * (1 - torch.cos(w * tt / 2)) / 2 * 1.5)
+        put(f"UA{side}", "n", -0.6 * (1 - torch.cos(w * tt + phase)) / 2)
+    rest = model(torch.zeros(1, model.full_dim, dtype=torch.float64))
+    p[:, 2] = -rest.joints[0, model.joint_names.index("FBL"), 2] + 0.028
+    return p
+
+
+def info() -> str:
+    """Summary of the body model and its d.o.f. sets."""
+    model = BodyModel()
+    lines = [f"body model: {model.n_parts} parts, {len(model.tables.endpoint_names)} endpoints, "
+             f"full pose vector {model.full_dim} values"]
+    for name in available_dof_sets():
+        d = load_dof_set(model.tables, name)
+        lines.append(f"  d.o.f. set {name:18s} {d.dim:3d} parameters"
+                     + (" (spine coupled)" if d.spine_coupled else ""))
+    ell = OuterShape(model.tables).primitives(model.lengths)
+    lines.append(f"outer shape: {len(ell.names)} ellipsoids")
+    return "\n".join(lines)
+
+
+def demo(out: str | Path = "demo_output", frames: int = 75, fps: float = 25.0,
+         n_cameras: int = 3, progress: bool = True) -> dict:
+    """Pose the mean body through the built-in motion; write a pose file, BVH, TUM-kitchen CSV,
+    a GLB mesh of the middle frame and a contact sheet of the body seen by a virtual rig.
+    Returns figures (FK throughput, stature) and the written paths."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    model = BodyModel()
+    poses = builtin_motion(model, frames, fps)
+    seq = PoseSequence(poses, model.lengths, fps)
+    paths = {"poses": out / "demo_poses.npz", "bvh": out / "demo.bvh", "csv": out / "poses.csv",
+             "mesh": out / "demo_body.glb", "sheet": out / "demo_views.png"}
+    save_pose_sequence(paths["poses"], seq)
+    export_bvh(paths["bvh"], model, poses, fps)
+    export_kitchen_csv(paths["csv"], model, poses, fps)
+    kin = model(poses)
+    ell = OuterShape(model.tables).primitives(model.lengths)
+    body_mesh(kin, ell, index=frames // 2).export(paths["mesh"])
+    cams = circle_rig(n_cameras)
+    rig = CameraRig(cams)
+    shown = np.linspace(0, frames - 1, 5).round().astype(int)
+    fig, axes = plt.subplots(len(shown), len(cams), figsize=(2.6 * len(cams), 2.0 * len(shown)))
+    axes = np.atleast_2d(axes)
+    for r, f in enumerate(shown):
+        mesh = body_mesh(kin, ell, index=int(f), subdivisions=1)
+        uv = rig.project(torch.as_tensor(mesh.vertices)[None])[0].numpy()
+        for c in range(len(cams)):
+            ax = axes[r, c]
+            ax.triplot(uv[c, :, 0], uv[c, :, 1], mesh.faces, lw=0.15, color="tab:blue")
+            w, h = cams[c].size
+            ax.set_xlim(0, w)
+            ax.set_ylim(h, 0)
+            ax.set_aspect("equal")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(cams[c].name, fontsize=8)
+            if c == 0:
+                ax.set_ylabel(f"frame {f}", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(paths["sheet"], dpi=90)
+    plt.close(fig)
+    space = PoseSpace(model.tables, load_dof_set(model.tables, "tracking"))
+    fk = FastKinematics(model, space)
+    x = space.from_full(poses).float().repeat(10000 // frames + 1, 1)[:10000]
+    res = fk(x)
+    t0 = time.perf_counter()
+    fk(x, res)
+    rate = len(x) / (time.perf_counter() - t0)
+    verts = body_mesh(kin, ell, index=0).vertices
+    return {"paths": paths, "fk_poses_per_s": rate, "height_m": float(np.ptp(verts[:, 2])),
+            "frames": frames}
+
+
+def retarget_file(source: str | Path, out: str | Path, *, asf: str | Path | None = None,
+                  correspondence: str | None = None, stride: int = 1, bvh_unit: float = 0.01,
+                  bvh: str | Path | None = None, csv: str | Path | None = None,
+                  report: str | Path | None = None, progress: bool = True, **fit_options):
+    """Retarget an AMC (+ASF) or BVH file to our body; write the pose file (and optionally a
+    BVH, a TUM-kitchen CSV and the residual report).  Returns the :class:`RetargetResult`."""
+    from .retarget.fit import load_correspondence, retarget
+    from .retarget.sources import load_source
+    src = load_source(source, asf=asf, bvh_unit=bvh_unit, stride=stride)
+    corr = load_correspondence(correspondence or src.correspondence)
+    res = retarget(src.positions, src.names, corr, progress=progress, **fit_options)
+    save_pose_sequence(out, PoseSequence(res.poses, res.lengths, src.fps))
+    model = BodyModel(lengths=res.lengths)
+    if bvh:
+        export_bvh(bvh, model, res.poses, src.fps)
+    if csv:
+        export_kitchen_csv(csv, model, res.poses, src.fps)
+    if report:
+        Path(report).write_text(res.report() + "\n")
+    return res
+
+
+def convert_poses(source: str | Path, out: str | Path) -> None:
+    """Convert a native pose file to BVH (``.bvh``) or TUM-kitchen CSV (``.csv``)."""
+    seq = load_pose_sequence(source)
+    model = seq.model()
+    suffix = Path(out).suffix.lower()
+    if suffix == ".bvh":
+        export_bvh(out, model, seq.poses, seq.fps)
+    elif suffix == ".csv":
+        export_kitchen_csv(out, model, seq.poses, seq.fps)
+    else:
+        raise InputError(f"{out}: choose a .bvh or .csv output")
+
+
+def convert_calibration(source: str | Path, out: str | Path, fmt: str | None = None) -> int:
+    """Read any supported calibration file and write it in another format; returns the count."""
+    cams = load_cameras(source)
+    save_cameras(out, cams, fmt)
+    return len(cams)
+
+
+def make_rig(out: str | Path, kind: str = "circle", n: int = 3, width: int = 384,
+             height: int = 288, fmt: str | None = None) -> int:
+    """Write a virtual rig (``circle``: ground level around the subject; ``ceiling``: room
+    corners) as a calibration file."""
+    if kind == "circle":
+        cams = circle_rig(n, size=(width, height))
+    elif kind == "ceiling":
+        cams = ceiling_rig(n, size=(width, height))
+    else:
+        raise InputError(f"unknown rig kind {kind!r} (circle or ceiling)")
+    save_cameras(out, cams, fmt)
+    return len(cams)
+
+
+def export_mesh(poses: str | Path, out: str | Path, frame: int = 0, scale: float = 1.0) -> None:
+    """Write the posed body of one frame of a pose file as OBJ/PLY/GLB (by extension)."""
+    seq = load_pose_sequence(poses)
+    if not 0 <= frame < len(seq.poses):
+        raise InputError(f"frame {frame} outside 0..{len(seq.poses) - 1} of {poses}")
+    model = seq.model()
+    kin = model(seq.poses[frame:frame + 1])
+    body_mesh(kin, OuterShape(model.tables).primitives(model.lengths, scale)).export(out)

@@ -1,0 +1,119 @@
+"""Command line: ``torchmocap <command> --help`` explains every option."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .errors import TorchmocapError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="torchmocap", description=(
+        "Markerless multi-camera motion capture with the RAMSIS-style anthropometric body model "
+        "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, rig, mesh."))
+    sub = p.add_subparsers(dest="command", required=True)
+
+    d = sub.add_parser("demo", help="pose the body through a built-in motion and write results",
+                       description="Runs on built-in data only: poses the mean male body through a "
+                       "short motion, writes pose file, BVH, TUM-kitchen CSV, a GLB mesh and a "
+                       "contact sheet of the body seen from a virtual 3-camera rig, and prints "
+                       "the forward-kinematics throughput.")
+    d.add_argument("--out", default="demo_output", help="output folder (default: %(default)s)")
+    d.add_argument("--frames", type=int, default=75, help="frames of the built-in motion (default: %(default)s)")
+    d.add_argument("--fps", type=float, default=25.0, help="frame rate (default: %(default)s)")
+    d.add_argument("--cameras", type=int, default=3, help="cameras in the virtual rig (default: %(default)s)")
+
+    sub.add_parser("info", help="summarise the body model and its d.o.f. sets",
+                   description="Prints parts, endpoints, d.o.f. set sizes and the outer shape.")
+
+    r = sub.add_parser("retarget", help="fit our body to CMU AMC/ASF or BVH mocap",
+                       description="Fits inner lengths and per-frame poses of our body model to "
+                       "the joints of another skeleton and writes a native pose file (.npz).")
+    r.add_argument("source", help="mocap file: .amc (with --asf or an ASF next to it) or .bvh")
+    r.add_argument("--out", required=True, help="output pose file (.npz)")
+    r.add_argument("--asf", help="ASF skeleton for an AMC file (default: <subject>.asf next to it)")
+    r.add_argument("--correspondence", help="joint correspondence: cmu_asf, cmu_bvh or a YAML "
+                   "file (default: by file type)")
+    r.add_argument("--stride", type=int, default=1, help="use every n-th frame (default: %(default)s)")
+    r.add_argument("--bvh-unit", type=float, default=0.01,
+                   help="metres per BVH length unit (default: %(default)s, centimetres)")
+    r.add_argument("--bvh", help="also write the fitted poses as BVH")
+    r.add_argument("--csv", help="also write TUM-kitchen poses.csv")
+    r.add_argument("--report", help="write the per-joint residual table to this file")
+    r.add_argument("--shape-frames", type=int, default=120,
+                   help="frames used to fit the lengths (default: %(default)s)")
+    r.add_argument("--pose-iters", type=int, default=300,
+                   help="Adam iterations per frame batch (default: %(default)s)")
+
+    c = sub.add_parser("convert", help="convert a native pose file to BVH or TUM-kitchen CSV",
+                       description="The output format follows the extension (.bvh or .csv).")
+    c.add_argument("source", help="native pose file (.npz)")
+    c.add_argument("out", help="output .bvh or .csv")
+
+    k = sub.add_parser("calib", help="convert camera calibration files",
+                       description="Reads aniposelib/Pose2Sim TOML, caliscope camera_array.toml, "
+                       "Qualisys .qca.txt or OpenCV YAML/XML; writes TOML, caliscope or OpenCV.")
+    k.add_argument("source", help="calibration file to read")
+    k.add_argument("out", help="calibration file to write")
+    k.add_argument("--format", choices=["toml", "caliscope", "opencv"],
+                   help="output format (default: from the extension)")
+
+    g = sub.add_parser("rig", help="write a virtual camera rig as a calibration file",
+                       description="Cameras on a circle at ground level (>= 30 deg apart, none "
+                       "opposite) or in the ceiling corners of a room, aimed at the subject.")
+    g.add_argument("out", help="calibration file to write (.toml or .yml)")
+    g.add_argument("--kind", choices=["circle", "ceiling"], default="circle", help="layout (default: %(default)s)")
+    g.add_argument("-n", type=int, default=3, help="number of cameras (default: %(default)s)")
+    g.add_argument("--width", type=int, default=384, help="image width (default: %(default)s)")
+    g.add_argument("--height", type=int, default=288, help="image height (default: %(default)s)")
+    g.add_argument("--format", choices=["toml", "caliscope", "opencv"], help="output format")
+
+    m = sub.add_parser("mesh", help="export the posed body of one frame as a mesh",
+                       description="Writes OBJ, PLY or GLB (by extension) of the ellipsoid body.")
+    m.add_argument("poses", help="native pose file (.npz)")
+    m.add_argument("out", help="mesh file (.obj, .ply, .glb)")
+    m.add_argument("--frame", type=int, default=0, help="frame index (default: %(default)s)")
+    m.add_argument("--scale", type=float, default=1.0, help="girth scale of the outer shape (default: %(default)s)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from . import api
+    try:
+        if args.command == "demo":
+            r = api.demo(args.out, args.frames, args.fps, args.cameras)
+            print(api.info())
+            print(f"built-in motion: {r['frames']} frames; body height {r['height_m']:.3f} m")
+            print(f"forward kinematics (tracking set, fused CPU kernel): {r['fk_poses_per_s']:,.0f} poses/s")
+            for k, v in r["paths"].items():
+                print(f"wrote {k:6s} {v}")
+        elif args.command == "info":
+            print(api.info())
+        elif args.command == "retarget":
+            res = api.retarget_file(args.source, args.out, asf=args.asf, correspondence=args.correspondence,
+                                    stride=args.stride, bvh_unit=args.bvh_unit, bvh=args.bvh, csv=args.csv,
+                                    report=args.report, shape_frames=args.shape_frames,
+                                    pose_iters=args.pose_iters)
+            print(res.report())
+            print(f"wrote {args.out}")
+        elif args.command == "convert":
+            api.convert_poses(args.source, args.out)
+            print(f"wrote {args.out}")
+        elif args.command == "calib":
+            n = api.convert_calibration(args.source, args.out, args.format)
+            print(f"wrote {n} cameras to {args.out}")
+        elif args.command == "rig":
+            n = api.make_rig(args.out, args.kind, args.n, args.width, args.height, args.format)
+            print(f"wrote {n} cameras to {args.out}")
+        elif args.command == "mesh":
+            api.export_mesh(args.poses, args.out, args.frame, args.scale)
+            print(f"wrote {args.out}")
+    except (TorchmocapError, FileNotFoundError) as e:
+        print(f"torchmocap {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,46 @@
+"""Loading source skeletons for retargeting: joint positions in our z-up world, metres."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io._text import Y_UP_TO_Z_UP
+from ..io.asf_amc import amc_positions, read_amc, read_asf
+from ..io.bvh import read_bvh
+
+
+@dataclass(frozen=True)
+class SourceMotion:
+    """``positions (T, S, 3)`` (m, z-up), joint ``names``, ``fps`` and the default
+    correspondence name for this kind of file."""
+
+    positions: np.ndarray
+    names: tuple[str, ...]
+    fps: float
+    correspondence: str
+
+
+def load_source(path: str | Path, asf: str | Path | None = None, bvh_unit: float = 0.01,
+                stride: int = 1) -> SourceMotion:
+    """Read an AMC (with its ASF) or a BVH file; every ``stride``-th frame."""
+    path = Path(path)
+    if stride < 1:
+        raise InputError(f"stride must be >= 1, got {stride}")
+    if path.suffix.lower() == ".amc":
+        if asf is None:
+            cands = sorted(path.parent.glob(path.stem.split("_")[0] + ".asf"))
+            if not cands:
+                raise InputError(f"{path}: give the ASF skeleton file (none found next to it)")
+            asf = cands[0]
+        skel = read_asf(asf)
+        motion = read_amc(path, skel)
+        pos = amc_positions(skel, motion)[::stride]
+        return SourceMotion(pos @ Y_UP_TO_Z_UP.T, skel.names, 120.0 / stride, "cmu_asf")
+    if path.suffix.lower() == ".bvh":
+        m = read_bvh(path)
+        pos = m.positions(bvh_unit)[::stride]
+        return SourceMotion(pos @ Y_UP_TO_Z_UP.T, m.names, m.fps / stride, "cmu_bvh")
+    raise InputError(f"{path}: unknown mocap format (expected .amc or .bvh)")
