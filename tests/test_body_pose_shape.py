@@ -178,3 +178,15 @@ def test_smoothing_keeps_deep_knee_flexion(model, tables, spaces):
     assert torch.allclose(sm[2:-2, k], poses[2:-2, k], atol=1e-6)
     # ends: the cut window is one-sided and lags by less than a frame's step
     assert torch.allclose(sm[:, k], poses[:, k], atol=0.034)
+
+
+def test_shape_pca_save_load_and_sample(tmp_path):
+    g = torch.Generator().manual_seed(3)
+    X = torch.randn(30, 43, generator=g, dtype=torch.float64)
+    pca = ShapePCA(n_components=4).fit(X)
+    pca.save(tmp_path / "pca.npz")
+    back = ShapePCA.load(tmp_path / "pca.npz")
+    assert torch.allclose(back.transform(X), pca.transform(X))
+    s = pca.sample(2000, generator=torch.Generator().manual_seed(0))
+    var = pca.transform(s).var(0)
+    assert torch.allclose(var, pca.explained_variance_, rtol=0.15)

@@ -176,7 +176,3 @@ class BodyModel(torch.nn.Module):
         else:
             endpoints = translations[:, ep] + (rotations[:, ep] @ e_loc[..., None])[..., 0]
         return Kinematics(rotations, translations, endpoints)
-
-    def parts_of_parameters(self, full_indices) -> list[int]:
-        """Parts directly moved by full-pose parameters (translation and pelvis -> part 0)."""
-        return sorted({0 if k < 3 else (int(k) - 3) // 3 for k in full_indices})
