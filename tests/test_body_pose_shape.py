@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from conftest import random_reduced
-from torchmocap.body import BodyModel, PoseSpace, load_dof_set
+from torchmocap.body import load_dof_set
 from torchmocap.body.outer import OuterShape, body_mesh, world_ellipsoids
 from torchmocap.body.shape import ShapePCA, scaled_lengths, stature
 from torchmocap.body.smoothing import smooth_poses

@@ -10,7 +10,7 @@ from conftest import data_file
 from torchmocap.cameras.camera import Camera, CameraRig
 from torchmocap.cameras.rigs import ceiling_rig, check_layout, circle_azimuths, circle_rig
 from torchmocap.errors import FormatError, InputError
-from torchmocap.io.calibration import load_cameras, read_caliscope, read_qca, save_cameras
+from torchmocap.io.calibration import load_cameras, read_caliscope, save_cameras
 
 
 def random_camera(seed: int, name="c") -> Camera:

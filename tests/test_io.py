@@ -172,7 +172,6 @@ def test_asf_amc_errors(tmp_path):
     (tmp_path / "u.amc").write_text("\n".join(bad))
     with pytest.raises(FormatError, match=r"u.amc, line 6.*unknown bone 'lowerbak'"):
         read_amc(tmp_path / "u.amc", asf)
-    a = asf_path.read_text().replace("  end\n  begin", "  begin", 1)
     lines = asf_path.read_text().splitlines()
     (tmp_path / "t.asf").write_text("\n".join(lines[:40]))
     with pytest.raises(FormatError, match="t.asf.*not closed"):

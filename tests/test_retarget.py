@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-import torch
 
 from conftest import data_file, random_reduced
 from torchmocap.errors import InputError
