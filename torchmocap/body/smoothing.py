@@ -60,8 +60,6 @@ def smooth_poses(model: BodyModel, poses: torch.Tensor, window: int = 5,
     idx = idx.clamp(0, T - 1)
     R_bar = orthonormalize(torch.einsum("tw,twjab->tjab", wt, kin.rotations[idx]))   # eq 3.31
     t_bar = torch.einsum("tw,twja->tja", wt, kin.translations[idx])                  # eq 3.30
-    t_loc, _ = model.offsets()
-    t_loc = t_loc.to(poses)
     P1, P2 = model.P1.to(poses), model.P2.to(poses)
     base = model.base.to(poses)
     ref = poses[:, 3:].reshape(T, model.n_parts, 3) + base
@@ -69,10 +67,8 @@ def smooth_poses(model: BodyModel, poses: torch.Tensor, window: int = 5,
     out[:, :3] = t_bar[:, 0]                                                 # eq 3.32
     W = model.world_from_model.to(poses)
     R_hat = [None] * model.n_parts
-    t_hat = [None] * model.n_parts
     r0 = closest_euler(W.T @ R_bar[:, 0], ref[:, 0])
     R_hat[0] = W @ euler_to_matrix(r0)
-    t_hat[0] = t_bar[:, 0]
     out[:, 3:6] = r0 - base[0]
     for level in model.levels[1:]:
         for j in level:
@@ -80,6 +76,5 @@ def smooth_poses(model: BodyModel, poses: torch.Tensor, window: int = 5,
             Q = P1[j].T @ R_hat[p].transpose(-1, -2) @ R_bar[:, j] @ P2[j].T           # eq 3.35
             r = closest_euler(Q, ref[:, j])
             R_hat[j] = R_hat[p] @ P1[j] @ euler_to_matrix(r) @ P2[j]                  # eq 3.33
-            t_hat[j] = t_hat[p] + (R_hat[p] @ t_loc[j])
             out[:, 3 + 3 * j: 6 + 3 * j] = r - base[j]                                 # eq 3.43
     return out

@@ -58,7 +58,7 @@ def read_asf(path: str | Path, length_to_m: float | None = None) -> ASFSkeleton:
     path = Path(path)
     lines = read_text(path).splitlines()
     section, unit_len, degrees = None, 1.0, True
-    root_order, root_axis = ("TX", "TY", "TZ", "RX", "RY", "RZ"), "XYZ"
+    root_order = ("TX", "TY", "TZ", "RX", "RY", "RZ")
     bones: list[dict] = []
     hierarchy: list[tuple[int, list[str]]] = []
     cur: dict | None = None
@@ -69,12 +69,7 @@ def read_asf(path: str | Path, length_to_m: float | None = None) -> ASFSkeleton:
         tok = line.split()
         if tok[0].startswith(":"):
             section = tok[0][1:]
-            if section in ("name", "version", "documentation"):
-                continue
-            if section == "units":
-                continue
-            rest = tok[1:]
-            if section == "root" and rest:
+            if section == "root" and tok[1:]:
                 raise FormatError(path, "unexpected values after :root", line=ln)
             continue
         if section == "units":
@@ -87,8 +82,6 @@ def read_asf(path: str | Path, length_to_m: float | None = None) -> ASFSkeleton:
         elif section == "root":
             if tok[0] == "order":
                 root_order = tuple(t.upper() for t in tok[1:])
-            elif tok[0] == "axis":
-                root_axis = tok[1].upper()
         elif section == "bonedata":
             if tok[0] == "begin":
                 cur = {"line": ln, "dof": (), "axis": np.zeros(3), "order": "XYZ"}
@@ -139,10 +132,8 @@ def read_asf(path: str | Path, length_to_m: float | None = None) -> ASFSkeleton:
         raise FormatError(path, f"bones missing from :hierarchy: {', '.join(orphan)}")
     scale = length_to_m if length_to_m is not None else INCH / unit_len
     ang = (lambda a: a) if degrees else np.rad2deg
-    C = [Rotation.from_euler(root_axis, np.zeros(3), degrees=True).as_matrix()]
-    for b in bones:
-        C.append(Rotation.from_euler(b["order"], ang(b["axis"]), degrees=True).as_matrix()
-                 if b["order"] != "XYZ" else _xyz(ang(b["axis"])))
+    # the root's axis line only names its rotation order (root_order): no axis rotation
+    C = [np.eye(3)] + [_axis_rotation(b["order"], ang(b["axis"])) for b in bones]
     directions = np.array([np.zeros(3)] + [b["direction"] for b in bones])
     norms = np.linalg.norm(directions[1:], axis=1)
     if (norms == 0).any():
@@ -153,13 +144,15 @@ def read_asf(path: str | Path, length_to_m: float | None = None) -> ASFSkeleton:
         raise FormatError(path, "the :hierarchy has a cycle")
     return ASFSkeleton(tuple(names), parents, directions,
                        np.array([0.0] + [b["length"] for b in bones]) * scale, np.array(C),
-                       (tuple(d for d in root_order),) + tuple(b["dof"] for b in bones),
+                       (root_order,) + tuple(b["dof"] for b in bones),
                        root_order, scale, degrees)
 
 
-def _xyz(angles_deg) -> np.ndarray:
-    """Acclaim axis/dof rotation: x applied first, then y, then z (``Rz Ry Rx``)."""
-    return Rotation.from_euler("xyz", angles_deg, degrees=True).as_matrix()
+def _axis_rotation(order: str, angles_deg) -> np.ndarray:
+    """Acclaim axis rotation: angle k about the k-th axis of ``order``, first letter applied
+    first (``XYZ`` -> ``Rz Ry Rx``), the same convention as the AMC dofs in :func:`amc_positions`.
+    (The CMU files all use XYZ; other orders are read by this positional reading.)"""
+    return Rotation.from_euler(order.lower(), angles_deg, degrees=True).as_matrix()
 
 
 def _topological(parents: np.ndarray):
