@@ -1,0 +1,1 @@
+"""Silhouette rendering of the outer body: image ellipses, torch reference, numba kernels."""

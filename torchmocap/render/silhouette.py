@@ -1,0 +1,149 @@
+"""The silhouette rasteriser API: shape errors of particle poses against foreground masks.
+
+``SilhouetteRenderer(cameras, ellipsoids).score(kin, obs)`` returns, per particle and camera,
+the shape error e_s = COUNT(XOR(I_P, I_F)) of eq 4.26 together with COUNT(I_P) and
+COUNT(AND(I_P, I_F)), without materialising full images (numba backend) or in bounded chunks
+(torch backend).  ``parts=`` renders only the ellipsoids of those body parts (partitioned
+sampling).  Both backends follow the pixel rule of :mod:`.conics` and agree exactly.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..body.kinematics import Kinematics
+from ..body.kinematics_fast import FastKinematics
+from ..body.outer import Ellipsoids
+from ..cameras.camera import Camera
+from ..errors import InputError
+from ..observe.masks import ForegroundObservation, unpack_rows
+from . import kernels
+from .conics import NEAR, CameraMatrices, ellipse_conics, posed_ellipsoids
+from .reference import reference_masks, reference_scores
+
+BACKENDS = ("numba", "torch")
+
+
+@dataclass(frozen=True)
+class ShapeScores:
+    """Per particle and camera: ``error`` = COUNT(XOR(I_P, I_F)), ``projected`` = COUNT(I_P),
+    ``overlap`` = COUNT(AND(I_P, I_F)); all ``(N, C)`` int64, blocked pixels excluded."""
+
+    error: torch.Tensor
+    projected: torch.Tensor
+    overlap: torch.Tensor
+
+    @property
+    def total(self) -> torch.Tensor:
+        """``(N,)`` e_s over all cameras (the masks of all cameras stitched together)."""
+        return self.error.sum(1)
+
+
+class SilhouetteRenderer:
+    """Rasterises the outer ellipsoids of posed bodies into C cameras.
+
+    Args:
+        cameras: calibrated pinhole cameras (zero distortion unless ``allow_distortion``).
+        ellipsoids: the outer primitives (:meth:`torchmocap.body.outer.OuterShape.primitives`).
+        backend: ``"numba"`` (fast CPU kernel) or ``"torch"`` (reference; any device).
+        near: ellipsoids not entirely this far (m) in front of a camera are not drawn.
+        chunk: particles per chunk of the torch backend (bounds its memory).
+    """
+
+    def __init__(self, cameras: list[Camera], ellipsoids: Ellipsoids, *, backend: str = "numba",
+                 near: float = NEAR, allow_distortion: bool = False, chunk: int = 32):
+        if backend not in BACKENDS:
+            raise InputError(f"unknown rasteriser backend {backend!r}; choose one of {BACKENDS}")
+        self.cameras = list(cameras)
+        self.ellipsoids = ellipsoids
+        self.backend = backend
+        self.near = float(near)
+        self.chunk = int(chunk)
+        self.matrices = CameraMatrices.from_cameras(self.cameras, allow_distortion)
+        self.sizes = self.matrices.sizes
+
+    def observe(self, foreground, blocking=None) -> ForegroundObservation:
+        """Preprocess one frame's C foreground masks (and optional blocking layers I_B)."""
+        return ForegroundObservation.build(self.sizes, foreground, blocking)
+
+    def _ellipsoids(self, parts) -> Ellipsoids:
+        if parts is None:
+            return self.ellipsoids
+        ell = self.ellipsoids.subset(parts)
+        if len(ell.names) == 0:
+            raise InputError(f"no outer ellipsoid is attached to the parts {list(parts)}")
+        return ell
+
+    @staticmethod
+    def _ellipsoid_args(ell: Ellipsoids):
+        return (ell.parts.numpy().astype(np.int64), np.ascontiguousarray(ell.centres.double().numpy()),
+                np.ascontiguousarray(ell.radii.double().numpy()))
+
+    def _kernel_args(self, kin: Kinematics, ell: Ellipsoids):
+        R = np.ascontiguousarray(kin.rotations.detach().cpu().numpy())
+        T = np.ascontiguousarray(kin.translations.detach().cpu().numpy())
+        return (R, T, *self._ellipsoid_args(ell), self.matrices.KR, self.matrices.Kt, self.sizes,
+                self.near)
+
+    def _check_obs(self, obs: ForegroundObservation) -> None:
+        if not np.array_equal(obs.sizes, self.sizes):
+            raise InputError(f"observation image sizes {obs.sizes.tolist()} do not match the "
+                             f"cameras {self.sizes.tolist()}")
+
+    def conics(self, kin: Kinematics, parts=None):
+        """The image ellipses (:class:`~.conics.Conics`) of the posed bodies."""
+        centres, axes = posed_ellipsoids(kin, self._ellipsoids(parts))
+        return ellipse_conics(centres, axes, self.matrices, self.near)
+
+    def score(self, kin: Kinematics, obs: ForegroundObservation, parts=None) -> ShapeScores:
+        """Shape errors of the N posed bodies in ``kin`` against ``obs``."""
+        self._check_obs(obs)
+        ell = self._ellipsoids(parts)
+        if self.backend == "torch":
+            dev = kin.rotations.device
+            fg = [torch.as_tensor(m, device=dev) for m in obs.foreground]
+            bl = None if obs.blocking is None else [torch.as_tensor(m, device=dev) for m in obs.blocking]
+            err, proj, ovl = reference_scores(self.conics(kin, parts), self.sizes, fg, bl, self.chunk)
+            return ShapeScores(err, proj, ovl)
+        N, C = kin.rotations.shape[0], len(self.cameras)
+        err = np.empty((N, C), np.int64)
+        proj = np.empty((N, C), np.int64)
+        ovl = np.empty((N, C), np.int64)
+        kernels.score_kernel(*self._kernel_args(kin, ell), obs.bits_fb, obs.bits_b,
+                             obs.blocking is not None, obs.n_foreground, err, proj, ovl)
+        return ShapeScores(torch.from_numpy(err), torch.from_numpy(proj), torch.from_numpy(ovl))
+
+    def score_poses(self, x, fk: FastKinematics, obs: ForegroundObservation, parts=None) -> ShapeScores:
+        """The whole scoring path for ``(N, D)`` reduced poses: forward kinematics (``fk``),
+        projection and rasterised XOR error.  The numba backend fuses all three in one kernel;
+        the torch backend scores ``fk(x)``."""
+        if self.backend == "torch":
+            return self.score(fk(x), obs, parts)
+        xa = fk.check_poses(x)
+        self._check_obs(obs)
+        ell = self._ellipsoids(parts)
+        N, C = xa.shape[0], len(self.cameras)
+        err, proj, ovl = (np.empty((N, C), np.int64) for _ in range(3))
+        kernels.score_poses_kernel(xa, fk.kernel_args(), *self._ellipsoid_args(ell),
+                                   self.matrices.KR, self.matrices.Kt, self.sizes, self.near,
+                                   obs.bits_fb, obs.bits_b, obs.blocking is not None,
+                                   obs.n_foreground, err, proj, ovl)
+        return ShapeScores(torch.from_numpy(err), torch.from_numpy(proj), torch.from_numpy(ovl))
+
+    def render(self, kin: Kinematics, parts=None) -> torch.Tensor:
+        """Full projection masks ``(N, C, H_max, W_max)`` bool (zero padded for smaller cameras).
+        Meant for small N: visualisation and synthetic observations."""
+        ell = self._ellipsoids(parts)
+        N, C = kin.rotations.shape[0], len(self.cameras)
+        Hm, Wm = int(self.sizes[:, 1].max()), int(self.sizes[:, 0].max())
+        if self.backend == "torch":
+            con = self.conics(kin, parts)
+            out = torch.zeros(N, C, Hm, Wm, dtype=torch.bool, device=con.coef.device)
+            for c, (w, h) in enumerate(self.sizes):
+                out[:, c, :h, :w] = reference_masks(con, self.sizes, c)
+            return out
+        bits = np.zeros((N, C, Hm, (Wm + 63) // 64), np.uint64)
+        kernels.mask_kernel(*self._kernel_args(kin, ell), bits)
+        return torch.from_numpy(unpack_rows(bits, Wm))
