@@ -1,7 +1,6 @@
 """Python API mirroring the command line (``torchmocap <command>``): one function per command."""
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
@@ -15,30 +14,8 @@ from .cameras.camera import CameraRig
 from .cameras.rigs import ceiling_rig, circle_rig
 from .errors import InputError
 from .io.calibration import load_cameras, save_cameras
+from .sim.motion import builtin_motion
 from .io.poses import PoseSequence, export_bvh, export_kitchen_csv, load_pose_sequence, save_pose_sequence
-
-
-def builtin_motion(model: BodyModel, frames: int = 75, fps: float = 25.0) -> torch.Tensor:
-    """A short built-in motion needing no data: stepping in place while raising the arms and
-    turning slowly.  Returns ``(frames, 87)`` full poses standing on the floor (z = 0)."""
-    t = model.tables
-    tt = torch.arange(frames, dtype=torch.float64) / fps
-    p = torch.zeros(frames, model.full_dim, dtype=torch.float64)
-
-    def put(part, axis, values):
-        p[:, 3 + 3 * t.part_index(part) + "tnb".index(axis)] = values
-
-    w = 2 * math.pi * 0.8
-    put("BEC", "t", 0.4 * torch.sin(2 * math.pi * tt / (frames / fps)))
-    for side, phase in (("L", 0.0), ("R", math.pi)):
-        lift = torch.clamp(torch.sin(w * tt + phase), min=0)
-        put(f"OS{side}", "b", 0.9 * lift)
-        put(f"US{side}", "n", 1.4 * lift)
-        put(f"OA{side}", "b", 0.6 * (1 - torch.cos(w * tt / 2)) / 2 * 1.5)
-        put(f"UA{side}", "n", -0.6 * (1 - torch.cos(w * tt + phase)) / 2)
-    rest = model(torch.zeros(1, model.full_dim, dtype=torch.float64))
-    p[:, 2] = -rest.joints[0, model.joint_names.index("FBL"), 2] + 0.028
-    return p
 
 
 def info() -> str:
@@ -177,3 +154,37 @@ def export_mesh(poses: str | Path, out: str | Path, frame: int = 0, scale: float
     model = seq.model()
     kin = model(seq.poses[frame:frame + 1])
     body_mesh(kin, OuterShape(model.tables).primitives(model.lengths, scale)).export(out)
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"384x288"`` -> (384, 288)."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"image size must look like 384x288, got {text!r}") from None
+    return w, h
+
+
+def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | Path | None = None,
+               start: float = 0.0, duration: float | None = None, frames: int = 75,
+               fps: float = 25.0, rig: str = "circle", cameras: int = 3, size: str = "384x288",
+               jitter: float = 0.0, holes: float = 0.0, blobs: float = 0.0, shadows: bool = False,
+               length_error: float = 0.0, scale_error: float = 0.0, occluder: bool = False,
+               dynamic_objects: int = 0, seed: int = 0, video: bool = False, sheet: bool = True,
+               resume: bool = False, progress: bool = True) -> tuple[Path, int]:
+    """Render a synthetic scene folder (see ``torchmocap scene --help``); returns (folder, frames)."""
+    from .sim.motion import mocap_motion
+    from .sim.noise import SegmentationNoise
+    from .sim.objects import default_dynamic_objects, default_occluder
+    from .sim.scene import SceneOptions, builtin_scene_motion, write_scene
+    options = SceneOptions(rig=rig, cameras=cameras, size=parse_size(size),
+                           noise=SegmentationNoise(jitter_px=jitter, holes=holes, blobs=blobs, shadows=shadows),
+                           length_error_pct=length_error, scale_error_pct=scale_error,
+                           occluders=(default_occluder(),) if occluder else (),
+                           dynamic_objects=tuple(default_dynamic_objects(dynamic_objects, seed)), seed=seed)
+    if source is None:
+        motion = builtin_scene_motion(frames, fps)
+    else:
+        motion = mocap_motion(source, fps, asf=asf, start=start, duration=duration, progress=progress)
+    path = write_scene(out, motion, options, resume=resume, video=video, sheet=sheet, progress=progress)
+    return path, len(motion.poses)

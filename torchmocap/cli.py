@@ -10,7 +10,7 @@ from .errors import TorchmocapError
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="torchmocap", description=(
         "Markerless multi-camera motion capture with the RAMSIS-style anthropometric body model "
-        "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, rig, mesh."))
+        "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, rig, mesh, scene."))
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="pose the body through a built-in motion and write results",
@@ -74,6 +74,40 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("out", help="mesh file (.obj, .ply, .glb)")
     m.add_argument("--frame", type=int, default=0, help="frame index (default: %(default)s)")
     m.add_argument("--scale", type=float, default=1.0, help="girth scale of the outer shape (default: %(default)s)")
+    s = sub.add_parser("scene", help="render a synthetic multi-camera scene with ground truth",
+                       description="Renders foreground masks of a body performing a motion as seen "
+                       "by a virtual rig (thesis 4.6.1) and stores masks (PNG per frame and camera), "
+                       "cameras, ground-truth poses and joints as a scene folder the tracker and "
+                       "evaluation scripts read.  Without --source the built-in motion is used (no "
+                       "data needed).  Every realism control is off by default.")
+    s.add_argument("out", help="scene folder to write")
+    s.add_argument("--source", help="mocap file (.amc with its .asf next to it or --asf, or .bvh); "
+                   "it is resampled to --fps and retargeted to our body")
+    s.add_argument("--asf", help="ASF skeleton of an AMC source")
+    s.add_argument("--start", type=float, default=0.0, help="clip start in the source, seconds (default: %(default)s)")
+    s.add_argument("--duration", type=float, help="clip length in seconds (default: all of it)")
+    s.add_argument("--frames", type=int, default=75, help="frames of the built-in motion (default: %(default)s)")
+    s.add_argument("--fps", type=float, default=25.0, help="scene frame rate (default: %(default)s)")
+    s.add_argument("--rig", choices=["circle", "ceiling"], default="circle",
+                   help="ground-level circle or ceiling corners (default: %(default)s)")
+    s.add_argument("--cameras", type=int, default=3, help="number of cameras, 1-6 (ceiling: 1-4) (default: %(default)s)")
+    s.add_argument("--size", default="384x288", help="image size WIDTHxHEIGHT (default: %(default)s)")
+    s.add_argument("--jitter", type=float, default=0.0, help="boundary jitter, px std (default: off)")
+    s.add_argument("--holes", type=float, default=0.0, help="mean holes per mask (default: off)")
+    s.add_argument("--blobs", type=float, default=0.0, help="mean spurious blobs per mask (default: off)")
+    s.add_argument("--shadows", action="store_true", help="add shadow-like regions next to the feet")
+    s.add_argument("--length-error", type=float, default=0.0,
+                   help="tracking body's inner lengths differ by +-this percent (default: 0)")
+    s.add_argument("--scale-error", type=float, default=0.0,
+                   help="tracking body's outer scale differs by this percent (default: 0)")
+    s.add_argument("--occluder", action="store_true",
+                   help="add a static table-like occluder in front of the subject (blocking layer)")
+    s.add_argument("--dynamic-objects", type=int, default=0,
+                   help="number of moving non-human foreground objects (default: 0)")
+    s.add_argument("--seed", type=int, default=0, help="random seed of every realism control (default: %(default)s)")
+    s.add_argument("--video", action="store_true", help="also write one mask video per camera")
+    s.add_argument("--no-sheet", action="store_true", help="do not write contact_sheet.png")
+    s.add_argument("--resume", action="store_true", help="keep the frames an interrupted run wrote")
     return p
 
 
@@ -106,6 +140,16 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "rig":
             n = api.make_rig(args.out, args.kind, args.n, args.width, args.height, args.format)
             print(f"wrote {n} cameras to {args.out}")
+        elif args.command == "scene":
+            path, n = api.make_scene(args.out, source=args.source, asf=args.asf, start=args.start,
+                                     duration=args.duration, frames=args.frames, fps=args.fps,
+                                     rig=args.rig, cameras=args.cameras, size=args.size,
+                                     jitter=args.jitter, holes=args.holes, blobs=args.blobs,
+                                     shadows=args.shadows, length_error=args.length_error,
+                                     scale_error=args.scale_error, occluder=args.occluder,
+                                     dynamic_objects=args.dynamic_objects, seed=args.seed,
+                                     video=args.video, sheet=not args.no_sheet, resume=args.resume)
+            print(f"wrote scene {path} ({n} frames)")
         elif args.command == "mesh":
             api.export_mesh(args.poses, args.out, args.frame, args.scale)
             print(f"wrote {args.out}")

@@ -1,0 +1,128 @@
+"""Synthetic scenes: round trip, zero error of the ground truth, realism controls, resume."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import data_file
+from torchmocap.body import BodyModel
+from torchmocap.body.outer import OuterShape
+from torchmocap.cli import main
+from torchmocap.errors import FormatError, InputError
+from torchmocap.io.scene import frame_name, read_scene
+from torchmocap.render.silhouette import SilhouetteRenderer
+from torchmocap.sim.motion import Motion, resample_poses, resample_positions, resample_times
+from torchmocap.sim.noise import SegmentationNoise
+from torchmocap.sim.objects import default_dynamic_objects, default_occluder
+from torchmocap.sim.scene import SceneOptions, builtin_scene_motion, write_scene
+
+SMALL = dict(size=(96, 72))
+
+
+def _ground_truth_errors(scene):
+    model = BodyModel(lengths=scene.render_lengths)
+    ell = OuterShape(model.tables).primitives(model.lengths, scene.render_scale)
+    renderer = SilhouetteRenderer(scene.cameras, ell)
+    kin = model(scene.poses)
+    return torch.stack([renderer.score(model(scene.poses[t:t + 1]), renderer.observe(scene.foreground(t))).error[0]
+                        for t in range(len(scene))]), renderer, kin
+
+
+def test_builtin_scene_round_trip_and_zero_error(tmp_path):
+    motion = builtin_scene_motion(12)
+    write_scene(tmp_path / "s", motion, SceneOptions(**SMALL), progress=False, video=True)
+    scene = read_scene(tmp_path / "s")
+    assert len(scene) == 12 and scene.fps == 25.0 and len(scene.cameras) == 3
+    assert torch.allclose(scene.poses, motion.poses)
+    assert scene.joints.shape == (12, 37, 3) and scene.blocking() is None and scene.dynamic(0) is None
+    assert (tmp_path / "s" / "contact_sheet.png").stat().st_size > 1000
+    assert len(list((tmp_path / "s" / "preview").iterdir())) == 3
+    err, _, _ = _ground_truth_errors(scene)
+    assert int(err.abs().sum()) == 0
+    assert all(int(m.sum()) > 50 for m in scene.foreground(5))
+    with pytest.raises(IndexError):
+        scene.foreground(12)
+
+
+def test_resampling():
+    assert len(resample_times(121, 120.0, 25.0)) == 26
+    pos = np.arange(121.0)[:, None, None] * np.ones((1, 2, 3))     # linear in time
+    out = resample_positions(pos, 120.0, 25.0)
+    assert np.allclose(out[:, 0, 0], np.arange(26) * 4.8)
+    poses = torch.zeros(3, 87, dtype=torch.float64)
+    poses[:, 3] = torch.tensor([3.0, -3.1, -2.9])          # pelvis turning through +-pi
+    mid = float(resample_poses(poses, 2.0, 4.0)[1, 3])
+    # the short way from 3.0 to -3.1 passes through pi: halfway is 3.0 + (2 pi - 6.1) / 2
+    assert mid == pytest.approx(3.0 + (2 * np.pi - 6.1) / 2)
+    with pytest.raises(InputError):
+        resample_times(10, 0.0, 25.0)
+
+
+def test_realism_controls(tmp_path):
+    motion = builtin_scene_motion(6)
+    clean = read_scene(write_scene(tmp_path / "clean", motion, SceneOptions(**SMALL), progress=False))
+    noisy_opts = SceneOptions(**SMALL, noise=SegmentationNoise(jitter_px=1.0, holes=3, blobs=2, shadows=True),
+                              seed=3)
+    noisy = read_scene(write_scene(tmp_path / "noisy", motion, noisy_opts, progress=False))
+    a, b = clean.foreground(2), noisy.foreground(2)
+    assert sum(int((x ^ y).sum()) for x, y in zip(a, b)) > 30
+    again = read_scene(write_scene(tmp_path / "again", motion, noisy_opts, progress=False))
+    assert all(np.array_equal(x, y) for x, y in zip(b, again.foreground(2)))     # seeded
+    occ = SceneOptions(**SMALL, occluders=(default_occluder(),), dynamic_objects=tuple(default_dynamic_objects(1)),
+                       length_error_pct=5.0, scale_error_pct=-4.0)
+    s = read_scene(write_scene(tmp_path / "occ", motion, occ, progress=False))
+    block, dyn = s.blocking(), s.dynamic(0)
+    assert block is not None and all(0 < int((~m).sum()) < m.size for m in block)
+    assert all(not (d & ~f).any() for d, f in zip(dyn, s.foreground(0)))
+    assert sum(int(d.sum()) for d in dyn) > 0
+    # the occluder hides the legs in camera 1 (it stands between camera and subject)
+    assert int((s.foreground(0)[0] & ~block[0]).sum()) < int((clean.foreground(0)[0] & ~block[0]).sum())
+    nz = s.render_lengths != 0
+    ratio = (s.tracking_lengths[nz] / s.render_lengths[nz]).numpy()
+    assert np.allclose(np.abs(ratio - 1), 0.05) and s.tracking_scale == pytest.approx(0.96)
+
+
+def test_resume_and_bad_scenes(tmp_path):
+    motion = builtin_scene_motion(5)
+    root = write_scene(tmp_path / "s", motion, SceneOptions(**SMALL), progress=False, sheet=False)
+    first = read_scene(root).foreground(3)
+    (root / "masks" / "cam2" / frame_name(3)).unlink()
+    meta = json.loads((root / "scene.json").read_text())
+    (root / "scene.json").write_text(json.dumps({**meta, "complete": False}))
+    with pytest.raises(FormatError, match="resume"):
+        read_scene(root)
+    write_scene(root, motion, SceneOptions(**SMALL), resume=True, progress=False, sheet=False)
+    assert all(np.array_equal(x, y) for x, y in zip(first, read_scene(root).foreground(3)))
+    with pytest.raises(InputError, match="same motion and options"):
+        write_scene(root, motion, SceneOptions(size=(64, 48)), resume=True, progress=False)
+    with pytest.raises(FormatError, match="scene.json missing"):
+        read_scene(tmp_path)
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "file.txt").write_text("x")
+    with pytest.raises(InputError, match="not a scene folder"):
+        write_scene(tmp_path / "other", motion, SceneOptions(**SMALL), progress=False)
+    with pytest.raises(InputError, match="rig"):
+        SceneOptions(rig="dome")
+
+
+def test_scene_from_real_mocap(tmp_path):
+    amc = data_file("cmu", "13_29.amc")
+    from torchmocap.sim.motion import mocap_motion
+    motion = mocap_motion(amc, fps=25.0, duration=0.6, progress=False, shape_iters=150, pose_iters=100)
+    assert isinstance(motion, Motion) and len(motion.poses) == 15 and "13_29.amc" in motion.source
+    scene = read_scene(write_scene(tmp_path / "cmu", motion, SceneOptions(rig="ceiling", cameras=4, size=(128, 96)),
+                                   progress=False, sheet=False))
+    err, _, _ = _ground_truth_errors(scene)
+    assert int(err.abs().sum()) == 0
+    assert sum(int(m.sum()) for m in scene.foreground(7)) > 200
+
+
+def test_scene_cli(tmp_path, capsys):
+    assert main(["scene", str(tmp_path / "c"), "--frames", "4", "--size", "80x60", "--shadows",
+                 "--occluder", "--no-sheet"]) == 0
+    assert "4 frames" in capsys.readouterr().out
+    assert main(["scene", str(tmp_path / "d"), "--size", "80by60"]) == 2
+    assert "384x288" in capsys.readouterr().err

@@ -1,0 +1,99 @@
+"""Motion for synthetic scenes: the built-in motion (no data needed), retargeted real mocap,
+and resampling to a chosen frame rate (e.g. CMU 120 Hz -> 25 Hz)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..body.kinematics import BodyModel
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class Motion:
+    """``poses (T, 87)`` full poses, ``lengths (43,)`` (m) of the body that performs them,
+    ``fps`` and a one-line description of where they came from."""
+
+    poses: torch.Tensor
+    lengths: torch.Tensor
+    fps: float
+    source: str
+
+
+def builtin_motion(model: BodyModel, frames: int = 75, fps: float = 25.0) -> torch.Tensor:
+    """A short built-in motion needing no data: stepping in place while raising the arms and
+    turning slowly.  Returns ``(frames, 87)`` full poses standing on the floor (z = 0)."""
+    t = model.tables
+    tt = torch.arange(frames, dtype=torch.float64) / fps
+    p = torch.zeros(frames, model.full_dim, dtype=torch.float64)
+
+    def put(part, axis, values):
+        p[:, 3 + 3 * t.part_index(part) + "tnb".index(axis)] = values
+
+    w = 2 * math.pi * 0.8
+    put("BEC", "t", 0.4 * torch.sin(2 * math.pi * tt / (frames / fps)))
+    for side, phase in (("L", 0.0), ("R", math.pi)):
+        lift = torch.clamp(torch.sin(w * tt + phase), min=0)
+        put(f"OS{side}", "b", 0.9 * lift)
+        put(f"US{side}", "n", 1.4 * lift)
+        put(f"OA{side}", "b", 0.6 * (1 - torch.cos(w * tt / 2)) / 2 * 1.5)
+        put(f"UA{side}", "n", -0.6 * (1 - torch.cos(w * tt + phase)) / 2)
+    rest = model(torch.zeros(1, model.full_dim, dtype=torch.float64))
+    p[:, 2] = -rest.joints[0, model.joint_names.index("FBL"), 2] + 0.028
+    return p
+
+
+def resample_times(n_in: int, fps_in: float, fps_out: float) -> np.ndarray:
+    """Sample times (in input frames, fractional) of a resampling from fps_in to fps_out."""
+    if fps_in <= 0 or fps_out <= 0:
+        raise InputError(f"frame rates must be positive, got {fps_in} -> {fps_out}")
+    duration = (n_in - 1) / fps_in
+    n_out = int(math.floor(duration * fps_out + 1e-9)) + 1
+    return np.arange(n_out) * (fps_in / fps_out)
+
+
+def _interpolate(x: np.ndarray, times: np.ndarray) -> np.ndarray:
+    i0 = np.clip(np.floor(times).astype(int), 0, len(x) - 1)
+    i1 = np.clip(i0 + 1, 0, len(x) - 1)
+    a = (times - i0).reshape(-1, *([1] * (x.ndim - 1)))
+    return (1 - a) * x[i0] + a * x[i1]
+
+
+def resample_positions(positions: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:
+    """Linear resampling of ``(T, S, 3)`` joint positions."""
+    return _interpolate(np.asarray(positions, dtype=float), resample_times(len(positions), fps_in, fps_out))
+
+
+def resample_poses(poses: torch.Tensor, fps_in: float, fps_out: float) -> torch.Tensor:
+    """Resampling of ``(T, 87)`` full poses: translations linearly, angles unwrapped first so
+    that a turn through +-180 degrees is interpolated the short way."""
+    p = poses.detach().cpu().double().numpy().copy()
+    p[:, 3:] = np.unwrap(p[:, 3:], axis=0)
+    out = _interpolate(p, resample_times(len(p), fps_in, fps_out))
+    out[:, 3:] = (out[:, 3:] + np.pi) % (2 * np.pi) - np.pi
+    return torch.as_tensor(out)
+
+
+def mocap_motion(path: str | Path, fps: float = 25.0, *, asf: str | Path | None = None,
+                 start: float = 0.0, duration: float | None = None, bvh_unit: float = 0.01,
+                 progress: bool = True, **fit_options) -> Motion:
+    """Real motion from an AMC (+ASF) or BVH file: joint positions are resampled to ``fps``,
+    cut to ``[start, start + duration)`` seconds and retargeted to our body."""
+    from ..retarget.fit import load_correspondence, retarget
+    from ..retarget.sources import load_source
+    src = load_source(path, asf=asf, bvh_unit=bvh_unit)
+    pos = resample_positions(src.positions, src.fps, fps)
+    first = int(round(start * fps))
+    last = len(pos) if duration is None else min(len(pos), first + int(round(duration * fps)))
+    if not 0 <= first < last:
+        raise InputError(f"{path}: the clip [{start}, {start + (duration or 0)}) s is outside the "
+                         f"{(len(pos) - 1) / fps:.1f} s of motion")
+    res = retarget(pos[first:last], src.names, load_correspondence(src.correspondence),
+                   progress=progress, **fit_options)
+    return Motion(res.poses, res.lengths, fps,
+                  f"{Path(path).name} ({src.fps:g} Hz) frames {first}..{last - 1} at {fps:g} Hz, "
+                  f"retarget mean residual {1000 * float(res.residuals.mean()):.1f} mm")

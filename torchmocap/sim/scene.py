@@ -1,0 +1,280 @@
+"""Synthetic multi-camera scenes from motion (thesis 4.6.1): perfect (or deliberately imperfect)
+foreground masks of a body instance seen by a virtual rig, stored with their ground truth.
+
+Realism controls, all off by default: segmentation noise (:class:`SegmentationNoise`), a
+tracking body whose inner lengths or outer scale differ from the rendering body, static
+occluders (blocking layers) and dynamic non-human foreground objects (:mod:`.objects`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from ..body.kinematics import BodyModel, Kinematics
+from ..body.outer import OuterShape
+from ..cameras.camera import Camera, CameraRig
+from ..cameras.rigs import ceiling_rig, circle_rig
+from ..errors import InputError
+from ..io.scene import (frame_name, read_mask, write_ground_truth, write_mask, write_scene_header,
+                        write_scene_meta)
+from ..render.silhouette import SilhouetteRenderer
+from ..render.zbuffer import ray_ellipsoid_depth
+from ..render.conics import posed_ellipsoids
+from .motion import Motion
+from .noise import SegmentationNoise
+from .objects import Box, MovingBox
+
+RIGS = ("circle", "ceiling")
+
+
+@dataclass(frozen=True)
+class SceneOptions:
+    """How a scene is rendered.
+
+    rig: ``"circle"`` (ground-level cameras around the subject) or ``"ceiling"`` (room corners).
+    cameras: 1-6 for ``circle``, 1-4 for ``ceiling``; size: image (width, height).
+    noise: segmentation noise of the foreground masks.
+    length_error_pct: every inner length of the *tracking* body is the rendering body's times
+        ``1 +- pct/100`` (sign drawn per length); scale_error_pct: the tracking body's outer
+        scale is ``1 + pct/100``.  Both only change what the scene tells the tracker to use.
+    occluders: static boxes; they hide the body where nearer to a camera, and their image
+        regions are the blocking layer I_B.  dynamic_objects: moving boxes added to I_F.
+    seed: seeds every random choice (noise per frame is seeded by (seed, frame)).
+    """
+
+    rig: str = "circle"
+    cameras: int = 3
+    size: tuple[int, int] = (384, 288)
+    noise: SegmentationNoise = field(default_factory=SegmentationNoise)
+    length_error_pct: float = 0.0
+    scale_error_pct: float = 0.0
+    occluders: tuple[Box, ...] = ()
+    dynamic_objects: tuple[MovingBox, ...] = ()
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.rig not in RIGS:
+            raise InputError(f"unknown rig {self.rig!r}; choose one of {RIGS}")
+        if self.rig == "circle" and not 1 <= self.cameras <= 6:
+            raise InputError(f"a circle rig has 1 to 6 cameras, got {self.cameras}")
+        w, h = self.size
+        if w < 8 or h < 8:
+            raise InputError(f"image size must be at least 8x8, got {w}x{h}")
+
+    def make_cameras(self) -> list[Camera]:
+        if self.rig == "circle":
+            return circle_rig(self.cameras, size=tuple(self.size))
+        return ceiling_rig(self.cameras, size=tuple(self.size))
+
+    def to_json(self) -> dict:
+        """The options as plain JSON data (tuples become lists)."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+def tracking_body(lengths: torch.Tensor, options: SceneOptions) -> tuple[torch.Tensor, float]:
+    """Inner lengths and outer scale the tracker should assume (see :class:`SceneOptions`)."""
+    rng = np.random.default_rng([options.seed, 1])
+    signs = torch.as_tensor(rng.choice([-1.0, 1.0], size=lengths.shape[0]))
+    return lengths * (1 + options.length_error_pct / 100 * signs), 1.0 + options.scale_error_pct / 100
+
+
+def foot_shadow_polygons(joints: np.ndarray, names: list[str], light=(0.6, 0.3)) -> list[np.ndarray]:
+    """Floor polygons ``(24, 3)`` of shadow-like regions next to each foot near the floor:
+    ellipses (0.28 x 0.12 m) on z = 0 displaced along the horizontal ``light`` direction."""
+    d = np.array([light[0], light[1], 0.0])
+    d /= np.linalg.norm(d)
+    perp = np.array([-d[1], d[0], 0.0])
+    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    out = []
+    for s in ("L", "R"):
+        ankle, ball = joints[names.index(f"FU{s}")], joints[names.index(f"FB{s}")]
+        if min(ankle[2], ball[2]) > 0.2:
+            continue
+        c = (ankle + ball) / 2 + 0.16 * d
+        c[2] = 0.0
+        out.append(c + 0.28 * np.cos(a)[:, None] * d + 0.12 * np.sin(a)[:, None] * perp)
+    return out
+
+
+def _fill_polygon(mask: np.ndarray, cam: Camera, poly: np.ndarray) -> None:
+    pc = poly @ cam.R.T + cam.t
+    if (pc[:, 2] <= 0.05).any():
+        return
+    uvw = pc @ cam.K.T
+    uv = np.round(uvw[:, :2] / uvw[:, 2:] * 16).astype(np.int32)
+    img = mask.view(np.uint8)
+    cv2.fillPoly(img, [uv], 1, lineType=cv2.LINE_8, shift=4)
+
+
+def _floor_depth(cam: Camera):
+    """Function: ``(P, 2)`` pixels -> camera depth of the floor (z = 0) seen through them."""
+    def depth(px: np.ndarray) -> np.ndarray:
+        d = np.linalg.solve(cam.K, np.c_[px, np.ones(len(px))].T).T     # camera rays, z = 1
+        dw = d @ cam.R
+        with np.errstate(divide="ignore"):
+            s = -cam.centre[2] / dw[:, 2]
+        return np.where(s > 0, s, np.inf)
+    return depth
+
+
+def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOptions(), *,
+                resume: bool = False, video: bool = False, sheet: bool = True,
+                progress: bool = True) -> Path:
+    """Render ``motion`` as a scene folder (layout in :mod:`torchmocap.io.scene`).
+
+    Frames are written as they are rendered; ``resume=True`` keeps the frames an interrupted
+    run already wrote (same motion and options).  ``video`` also writes one mask video per
+    camera; ``sheet`` a contact-sheet PNG.  Returns the folder.
+    """
+    from tqdm.auto import tqdm
+
+    out = Path(out)
+    cams = options.make_cameras()
+    model = BodyModel(lengths=motion.lengths)
+    ell = OuterShape(model.tables).primitives(model.lengths)
+    kin = model(motion.poses)
+    T = len(motion.poses)
+    track_lengths, track_scale = tracking_body(model.lengths, options)
+    meta = {"fps": motion.fps, "frames": T, "source": motion.source,
+            "camera_names": [c.name for c in cams], "options": options.to_json(), "complete": False}
+    if resume and (out / "scene.json").exists():
+        old = json.loads((out / "scene.json").read_text())
+        if old.get("options") != meta["options"] or old.get("frames") != T or old.get("source") != motion.source:
+            raise InputError(f"{out}: --resume needs the same motion and options as the interrupted run")
+    elif out.exists() and any(out.iterdir()):
+        if not (out / "scene.json").exists():
+            raise InputError(f"{out} exists and is not a scene folder; choose a new folder")
+    write_scene_header(out, cams, meta)
+    write_ground_truth(out, poses=motion.poses, joints=kin.joints, times=np.arange(T) / motion.fps,
+                       render_lengths=model.lengths, render_scale=1.0,
+                       tracking_lengths=track_lengths, tracking_scale=track_scale)
+    renderer = SilhouetteRenderer(cams, ell)
+    regions = [np.zeros((c.size[1], c.size[0]), bool) for c in cams]
+    for box in options.occluders:
+        for r, c in zip(regions, cams):
+            r |= box.region(c)
+    if options.occluders:
+        for r, c in zip(regions, cams):
+            write_mask(out / "blocking" / f"{c.name}.png", ~r)
+    names = list(model.joint_names)
+    joints = kin.joints.numpy()
+    todo = [t for t in range(T) if not (resume and all(
+        (out / "masks" / c.name / frame_name(t)).exists() for c in cams))]
+    chunk = 16
+    bar = tqdm(total=len(todo), desc="rendering scene", unit="frame", disable=not progress)
+    for s in range(0, len(todo), chunk):
+        ts = todo[s:s + chunk]
+        sub = Kinematics(kin.rotations[ts], kin.translations[ts], kin.endpoints[ts])
+        masks = renderer.render(sub).numpy()
+        centres, axes = posed_ellipsoids(sub, ell)
+        for k, t in enumerate(ts):
+            rng = np.random.default_rng([options.seed, 2, t])
+            for ci, cam in enumerate(cams):
+                w, h = cam.size
+                m = masks[k, ci, :h, :w].copy()
+                shadow = np.zeros_like(m)
+                if options.noise.shadows:
+                    for poly in foot_shadow_polygons(joints[t], names):
+                        _fill_polygon(shadow, cam, poly)
+                    shadow &= ~m
+                for box in options.occluders:          # static occluders hide body and shadow
+                    region = box.region(cam)
+                    for layer, depth_of in ((m, lambda px: ray_ellipsoid_depth(
+                            centres[k].numpy(), axes[k].numpy(), cam, px)[0]), (shadow, _floor_depth(cam))):
+                        ys, xs = np.nonzero(layer & region)
+                        if len(xs):
+                            px = np.c_[xs, ys].astype(float)
+                            hidden = box.ray_depth(cam, px) < depth_of(px)
+                            layer[ys[hidden], xs[hidden]] = False
+                m |= shadow
+                dyn = np.zeros_like(m)
+                for obj in options.dynamic_objects:
+                    dyn |= obj.at(t / motion.fps).region(cam)
+                m |= dyn
+                if options.noise.active:
+                    m = options.noise.apply(m, rng)
+                write_mask(out / "masks" / cam.name / frame_name(t), m)
+                if options.dynamic_objects:
+                    write_mask(out / "dynamic" / cam.name / frame_name(t), dyn)
+            bar.update(1)
+    bar.close()
+    if video:
+        write_mask_videos(out, cams, T, motion.fps)
+    if sheet:
+        contact_sheet(out / "contact_sheet.png", out, cams, joints, T)
+    write_scene_meta(out, {**meta, "complete": True})
+    return out
+
+
+def write_mask_videos(root: Path, cams: list[Camera], frames: int, fps: float) -> list[Path]:
+    """One grey-scale mask video per camera (``preview/<cam>.mp4``, MJPG ``.avi`` fallback)."""
+    paths = []
+    (root / "preview").mkdir(exist_ok=True)
+    for cam in cams:
+        w, h = cam.size
+        for suffix, codec in ((".mp4", "mp4v"), (".avi", "MJPG")):
+            path = root / "preview" / f"{cam.name}{suffix}"
+            vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), fps, (w, h), isColor=False)
+            if vw.isOpened():
+                break
+        else:
+            raise OSError(f"OpenCV cannot write a video to {root / 'preview'}")
+        for t in range(frames):
+            vw.write(read_mask(root / "masks" / cam.name / frame_name(t)).astype(np.uint8) * 255)
+        vw.release()
+        paths.append(path)
+    return paths
+
+
+def contact_sheet(path: Path, root: Path, cams: list[Camera], joints: np.ndarray, frames: int,
+                  rows: int = 5) -> Path:
+    """A grid of frames x cameras: foreground masks (white), blocked regions (red tint) and the
+    ground-truth joints projected (orange dots)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = np.unique(np.linspace(0, frames - 1, min(rows, frames)).round().astype(int))
+    rig = CameraRig(cams)
+    keep = [i for i, n in enumerate(BodyModel().joint_names) if n != "SEH'"]  # SEH' is not anatomical
+    uv = rig.project(torch.as_tensor(joints[shown][:, keep])).numpy()
+    blocking = None
+    if (root / "blocking").exists():
+        blocking = [read_mask(root / "blocking" / f"{c.name}.png") for c in cams]
+    fig, axes = plt.subplots(len(shown), len(cams), figsize=(2.6 * len(cams), 2.1 * len(shown)),
+                             squeeze=False)
+    for r, t in enumerate(shown):
+        for c, cam in enumerate(cams):
+            m = read_mask(root / "masks" / cam.name / frame_name(int(t)))
+            img = np.repeat(m[..., None].astype(float), 3, -1) * 0.9
+            if blocking is not None:
+                img[~blocking[c]] = img[~blocking[c]] * 0.5 + np.array([0.45, 0.0, 0.0])
+            ax = axes[r, c]
+            ax.imshow(img, interpolation="nearest")
+            ax.scatter(uv[r, c, :, 0], uv[r, c, :, 1], s=2, c="tab:orange")
+            ax.set_xlim(0, cam.size[0] - 1)
+            ax.set_ylim(cam.size[1] - 1, 0)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(cam.name, fontsize=8)
+            if c == 0:
+                ax.set_ylabel(f"frame {t}", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def builtin_scene_motion(frames: int = 75, fps: float = 25.0) -> Motion:
+    """The built-in motion (no data files) as a :class:`Motion` of the mean body."""
+    from .motion import builtin_motion
+    model = BodyModel()
+    return Motion(builtin_motion(model, frames, fps), model.lengths, fps, f"built-in motion, {frames} frames")
+
