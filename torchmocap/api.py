@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from .body import BodyModel, PoseSpace, available_dof_sets, load_dof_set
+from .body.kinematics import Kinematics
 from .body.kinematics_fast import FastKinematics
 from .body.outer import OuterShape, body_mesh
 from .cameras.camera import CameraRig
@@ -86,8 +87,44 @@ def demo(out: str | Path = "demo_output", frames: int = 75, fps: float = 25.0,
     fk(x, res)
     rate = len(x) / (time.perf_counter() - t0)
     verts = body_mesh(kin, ell, index=0).vertices
+    scene = _demo_scene(out / "scene", poses, model, fps, n_cameras, progress)
+    paths["scene"] = out / "scene"
     return {"paths": paths, "fk_poses_per_s": rate, "height_m": float(np.ptp(verts[:, 2])),
-            "frames": frames}
+            "frames": frames, **scene}
+
+
+def _demo_scene(root: Path, poses: torch.Tensor, model: BodyModel, fps: float, n_cameras: int,
+                progress: bool) -> dict:
+    """Render the built-in motion as a synthetic scene, check that its ground truth scores zero
+    shape error, and time the scoring path for 10^4 particles around one frame."""
+    from .io.scene import read_scene
+    from .render.silhouette import SilhouetteRenderer
+    from .sim.motion import Motion
+    from .sim.scene import SceneOptions, write_scene
+    motion = Motion(poses, model.lengths, fps, f"built-in motion, {len(poses)} frames")
+    scene = read_scene(write_scene(root, motion, SceneOptions(cameras=n_cameras), progress=progress))
+    ell = OuterShape(model.tables).primitives(model.lengths)
+    renderer = SilhouetteRenderer(scene.cameras, ell)
+    kin = model(scene.poses)
+    gt_error = sum(int(renderer.score(Kinematics(kin.rotations[t:t + 1], kin.translations[t:t + 1],
+                                                 kin.endpoints[t:t + 1]),
+                                      renderer.observe(scene.foreground(t))).total[0])
+                   for t in range(len(scene)))
+    space = PoseSpace(model.tables, load_dof_set(model.tables, "tracking"))
+    t_mid = len(scene) // 2
+    template = scene.poses[t_mid]
+    fk = FastKinematics(model, space, template)
+    g = torch.Generator().manual_seed(0)
+    x = space.from_full(template[None]) + 0.05 * torch.randn(10_000, space.dim, generator=g, dtype=torch.float64)
+    obs = renderer.observe(scene.foreground(t_mid))
+    times = []
+    for _ in range(6):      # first call warms up; median of the other five
+        t0 = time.perf_counter()
+        scores = renderer.score_poses(x, fk, obs)
+        times.append(time.perf_counter() - t0)
+    rate = len(x) / float(np.median(times[1:]))
+    return {"scene_frames": len(scene), "scene_gt_error": gt_error, "score_evals_per_s": rate,
+            "particle_error_median": float(scores.total.double().median())}
 
 
 def retarget_file(source: str | Path, out: str | Path, *, asf: str | Path | None = None,

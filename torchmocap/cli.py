@@ -15,9 +15,11 @@ def _parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="pose the body through a built-in motion and write results",
                        description="Runs on built-in data only: poses the mean male body through a "
-                       "short motion, writes pose file, BVH, TUM-kitchen CSV, a GLB mesh and a "
-                       "contact sheet of the body seen from a virtual 3-camera rig, and prints "
-                       "the forward-kinematics throughput.")
+                       "short motion, writes pose file, BVH, TUM-kitchen CSV, a GLB mesh, a "
+                       "contact sheet of the body seen from a virtual 3-camera rig and a synthetic "
+                       "scene (foreground masks + ground truth), checks that the ground truth "
+                       "scores zero shape error, and prints the forward-kinematics and "
+                       "particle-scoring throughput.")
     d.add_argument("--out", default="demo_output", help="output folder (default: %(default)s)")
     d.add_argument("--frames", type=int, default=75, help="frames of the built-in motion (default: %(default)s)")
     d.add_argument("--fps", type=float, default=25.0, help="frame rate (default: %(default)s)")
@@ -120,6 +122,11 @@ def main(argv: list[str] | None = None) -> int:
             print(api.info())
             print(f"built-in motion: {r['frames']} frames; body height {r['height_m']:.3f} m")
             print(f"forward kinematics (tracking set, fused CPU kernel): {r['fk_poses_per_s']:,.0f} poses/s")
+            print(f"synthetic scene: {r['scene_frames']} frames x {args.cameras} cameras; ground truth "
+                  f"re-rendered: total shape error {r['scene_gt_error']} px")
+            print(f"particle scoring (FK + projection + XOR, 384x288, {args.cameras} cameras): "
+                  f"{r['score_evals_per_s']:,.0f} evaluations/s; median error of 10^4 perturbed "
+                  f"particles {r['particle_error_median']:,.0f} px")
             for k, v in r["paths"].items():
                 print(f"wrote {k:6s} {v}")
         elif args.command == "info":
