@@ -21,7 +21,6 @@ import statistics
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from torchmocap.body import BodyModel, PoseSpace, load_dof_set
