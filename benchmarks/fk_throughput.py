@@ -7,26 +7,15 @@ Reports medians over the repeats.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from pathlib import Path
 
 import torch
+from _timing import median_time
 
 from torchmocap.body import BodyModel, PoseSpace, load_dof_set
 from torchmocap.body.kinematics_fast import FastKinematics
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "cmu"
-
-
-def median_time(fn, repeats: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
 
 
 def main() -> None:

@@ -17,11 +17,10 @@ from __future__ import annotations
 import argparse
 import json
 import resource
-import statistics
-import time
 from pathlib import Path
 
 import torch
+from _timing import median_time
 
 from torchmocap.body import BodyModel, PoseSpace, load_dof_set
 from torchmocap.body.kinematics_fast import FastKinematics
@@ -31,16 +30,6 @@ from torchmocap.render.silhouette import SilhouetteRenderer
 from torchmocap.sim.motion import builtin_motion
 
 OUT = Path(__file__).resolve().parent / "results"
-
-
-def median_time(fn, repeats: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
 
 
 class Workload:
