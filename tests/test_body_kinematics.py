@@ -179,3 +179,12 @@ def test_euler_round_trip_including_gimbal_lock():
         assert torch.allclose(back[:, 1], torch.full_like(back[:, 1], rn))
         assert torch.all(back[:, 2] == 0)
         assert torch.allclose(euler_to_matrix(back), R, atol=1e-9)
+
+
+def test_kinematics_selection(model):
+    poses = torch.zeros(4, model.full_dim, dtype=torch.float64)
+    poses[:, 0] = torch.arange(4.0)
+    kin = model(poses)
+    assert torch.equal(kin[2].joints, model(poses[2:3]).joints)
+    assert torch.equal(kin[-1].joints, kin.joints[3:])
+    assert torch.equal(kin[[0, 3]].translations, kin.translations[[0, 3]])

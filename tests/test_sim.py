@@ -23,12 +23,13 @@ SMALL = dict(size=(96, 72))
 
 
 def _ground_truth_errors(scene):
+    """``(T, C)`` shape errors of the scene's ground truth against its own masks."""
     model = BodyModel(lengths=scene.render_lengths)
     ell = OuterShape(model.tables).primitives(model.lengths, scene.render_scale)
     renderer = SilhouetteRenderer(scene.cameras, ell)
     kin = model(scene.poses)
-    return torch.stack([renderer.score(model(scene.poses[t:t + 1]), renderer.observe(scene.foreground(t))).error[0]
-                        for t in range(len(scene))]), renderer, kin
+    return torch.stack([renderer.score(kin[t], renderer.observe(scene.foreground(t))).error[0]
+                        for t in range(len(scene))])
 
 
 def test_builtin_scene_round_trip_and_zero_error(tmp_path):
@@ -40,7 +41,7 @@ def test_builtin_scene_round_trip_and_zero_error(tmp_path):
     assert scene.joints.shape == (12, 37, 3) and scene.blocking() is None and scene.dynamic(0) is None
     assert (tmp_path / "s" / "contact_sheet.png").stat().st_size > 1000
     assert len(list((tmp_path / "s" / "preview").iterdir())) == 3
-    err, _, _ = _ground_truth_errors(scene)
+    err = _ground_truth_errors(scene)
     assert int(err.abs().sum()) == 0
     assert all(int(m.sum()) > 50 for m in scene.foreground(5))
     with pytest.raises(IndexError):
@@ -115,7 +116,7 @@ def test_scene_from_real_mocap(tmp_path):
     assert isinstance(motion, Motion) and len(motion.poses) == 15 and "13_29.amc" in motion.source
     scene = read_scene(write_scene(tmp_path / "cmu", motion, SceneOptions(rig="ceiling", cameras=4, size=(128, 96)),
                                    progress=False, sheet=False))
-    err, _, _ = _ground_truth_errors(scene)
+    err = _ground_truth_errors(scene)
     assert int(err.abs().sum()) == 0
     assert sum(int(m.sum()) for m in scene.foreground(7)) > 200
 

@@ -8,7 +8,6 @@ import numpy as np
 import torch
 
 from .body import BodyModel, PoseSpace, available_dof_sets, load_dof_set
-from .body.kinematics import Kinematics
 from .body.kinematics_fast import FastKinematics
 from .body.outer import OuterShape, body_mesh
 from .cameras.camera import CameraRig
@@ -106,9 +105,7 @@ def _demo_scene(root: Path, poses: torch.Tensor, model: BodyModel, fps: float, n
     ell = OuterShape(model.tables).primitives(model.lengths)
     renderer = SilhouetteRenderer(scene.cameras, ell)
     kin = model(scene.poses)
-    gt_error = sum(int(renderer.score(Kinematics(kin.rotations[t:t + 1], kin.translations[t:t + 1],
-                                                 kin.endpoints[t:t + 1]),
-                                      renderer.observe(scene.foreground(t))).total[0])
+    gt_error = sum(int(renderer.score(kin[t], renderer.observe(scene.foreground(t))).total[0])
                    for t in range(len(scene)))
     space = PoseSpace(model.tables, load_dof_set(model.tables, "tracking"))
     t_mid = len(scene) // 2

@@ -30,6 +30,13 @@ class Kinematics:
     translations: torch.Tensor
     endpoints: torch.Tensor
 
+    def __getitem__(self, index) -> "Kinematics":
+        """The poses selected by ``index`` (an int keeps a batch of one, a slice or index list
+        selects several)."""
+        if isinstance(index, int):
+            index = slice(index, index + 1 if index != -1 else None)
+        return Kinematics(self.rotations[index], self.translations[index], self.endpoints[index])
+
     @property
     def joints(self) -> torch.Tensor:
         """``(N, 37, 3)``: the 28 part origins followed by the 9 endpoints."""

@@ -77,7 +77,3 @@ class ForegroundObservation:
             fb[c, :h, :w] = fg[c] & b[c, :h, :w]
         n_fg = fb.reshape(len(sizes), -1).sum(1).astype(np.int64)
         return cls(fg, bl, sizes, pack_rows(fb), pack_rows(b), n_fg)
-
-    def effective(self, c: int) -> np.ndarray:
-        """AND(I_F, I_B) of camera c (what the shape error compares against)."""
-        return self.foreground[c] if self.blocking is None else self.foreground[c] & self.blocking[c]

@@ -77,14 +77,16 @@ class Conics:
 
     coef: ``(N, C, E, 5)`` normalised conic ``(B, C, D, E, F)``; valid: ``(N, C, E)`` bool (drawn
     at all); rows: ``(N, C, E, 2)`` first and last image row that can hold a pixel
-    (``ceil(v_top)``, ``floor(v_bottom)``; not clipped to the image); depth: ``(N, C, E)``
-    camera depth of the ellipsoid centre (m).
+    (``ceil(v_top)``, ``floor(v_bottom)``; not clipped to the image).
     """
 
     coef: torch.Tensor
     valid: torch.Tensor
     rows: torch.Tensor
-    depth: torch.Tensor
+
+    def __getitem__(self, index) -> "Conics":
+        """The poses selected by ``index`` (a slice or index list)."""
+        return Conics(self.coef[index], self.valid[index], self.rows[index])
 
 
 def posed_ellipsoids(kin: Kinematics, ell: Ellipsoids) -> tuple[torch.Tensor, torch.Tensor]:
@@ -130,4 +132,4 @@ def ellipse_conics(centres: torch.Tensor, axes: torch.Tensor, cams: CameraMatric
     rows = torch.stack([torch.ceil(torch.minimum(v1, v2)), torch.floor(torch.maximum(v1, v2))], -1)
     rows = torch.where(valid[..., None], rows, torch.zeros_like(rows))
     coef = torch.where(valid[..., None], coef, torch.zeros_like(coef))
-    return Conics(coef, valid, rows, m[2])
+    return Conics(coef, valid, rows)

@@ -50,9 +50,7 @@ def reference_scores(conics: Conics, sizes, foreground: list[torch.Tensor],
         if B is not None:
             F = F & B
         for s in range(0, N, chunk):
-            part = Conics(conics.coef[s:s + chunk], conics.valid[s:s + chunk],
-                          conics.rows[s:s + chunk], conics.depth[s:s + chunk])
-            P = reference_masks(part, sizes, c)
+            P = reference_masks(conics[s:s + chunk], sizes, c)
             if B is not None:
                 P = P & B
             err[s:s + chunk, c] = (P ^ F).sum((1, 2))

@@ -81,21 +81,30 @@ class SilhouetteRenderer:
         return (ell.parts.numpy().astype(np.int64), np.ascontiguousarray(ell.centres.double().numpy()),
                 np.ascontiguousarray(ell.radii.double().numpy()))
 
-    def _kernel_args(self, kin: Kinematics, ell: Ellipsoids):
+    def _pose_args(self, kin: Kinematics, ell: Ellipsoids) -> tuple:
         R = np.ascontiguousarray(kin.rotations.detach().cpu().numpy())
         T = np.ascontiguousarray(kin.translations.detach().cpu().numpy())
-        return (R, T, *self._ellipsoid_args(ell), self.matrices.KR, self.matrices.Kt, self.sizes,
-                self.near)
+        return (R, T, *self._ellipsoid_args(ell))
 
     def _check_obs(self, obs: ForegroundObservation) -> None:
         if not np.array_equal(obs.sizes, self.sizes):
             raise InputError(f"observation image sizes {obs.sizes.tolist()} do not match the "
                              f"cameras {self.sizes.tolist()}")
 
+    def _conics(self, kin: Kinematics, ell: Ellipsoids):
+        centres, axes = posed_ellipsoids(kin, ell)
+        return ellipse_conics(centres, axes, self.matrices, self.near)
+
     def conics(self, kin: Kinematics, parts=None):
         """The image ellipses (:class:`~.conics.Conics`) of the posed bodies."""
-        centres, axes = posed_ellipsoids(kin, self._ellipsoids(parts))
-        return ellipse_conics(centres, axes, self.matrices, self.near)
+        return self._conics(kin, self._ellipsoids(parts))
+
+    def _run_score_kernel(self, kernel, pose_args: tuple, n: int, obs: ForegroundObservation) -> ShapeScores:
+        """Run a numba score kernel whose arguments start with ``pose_args`` for n particles."""
+        err, proj, ovl = (np.empty((n, len(self.cameras)), np.int64) for _ in range(3))
+        kernel(*pose_args, self.matrices.KR, self.matrices.Kt, self.sizes, self.near, obs.bits_fb,
+               obs.bits_b, obs.blocking is not None, obs.n_foreground, err, proj, ovl)
+        return ShapeScores(torch.from_numpy(err), torch.from_numpy(proj), torch.from_numpy(ovl))
 
     def score(self, kin: Kinematics, obs: ForegroundObservation, parts=None) -> ShapeScores:
         """Shape errors of the N posed bodies in ``kin`` against ``obs``."""
@@ -105,15 +114,10 @@ class SilhouetteRenderer:
             dev = kin.rotations.device
             fg = [torch.as_tensor(m, device=dev) for m in obs.foreground]
             bl = None if obs.blocking is None else [torch.as_tensor(m, device=dev) for m in obs.blocking]
-            err, proj, ovl = reference_scores(self.conics(kin, parts), self.sizes, fg, bl, self.chunk)
+            err, proj, ovl = reference_scores(self._conics(kin, ell), self.sizes, fg, bl, self.chunk)
             return ShapeScores(err, proj, ovl)
-        N, C = kin.rotations.shape[0], len(self.cameras)
-        err = np.empty((N, C), np.int64)
-        proj = np.empty((N, C), np.int64)
-        ovl = np.empty((N, C), np.int64)
-        kernels.score_kernel(*self._kernel_args(kin, ell), obs.bits_fb, obs.bits_b,
-                             obs.blocking is not None, obs.n_foreground, err, proj, ovl)
-        return ShapeScores(torch.from_numpy(err), torch.from_numpy(proj), torch.from_numpy(ovl))
+        return self._run_score_kernel(kernels.score_kernel, self._pose_args(kin, ell),
+                                      kin.rotations.shape[0], obs)
 
     def score_poses(self, x, fk: FastKinematics, obs: ForegroundObservation, parts=None) -> ShapeScores:
         """The whole scoring path for ``(N, D)`` reduced poses: forward kinematics (``fk``),
@@ -124,13 +128,8 @@ class SilhouetteRenderer:
         xa = fk.check_poses(x)
         self._check_obs(obs)
         ell = self._ellipsoids(parts)
-        N, C = xa.shape[0], len(self.cameras)
-        err, proj, ovl = (np.empty((N, C), np.int64) for _ in range(3))
-        kernels.score_poses_kernel(xa, fk.kernel_args(), *self._ellipsoid_args(ell),
-                                   self.matrices.KR, self.matrices.Kt, self.sizes, self.near,
-                                   obs.bits_fb, obs.bits_b, obs.blocking is not None,
-                                   obs.n_foreground, err, proj, ovl)
-        return ShapeScores(torch.from_numpy(err), torch.from_numpy(proj), torch.from_numpy(ovl))
+        return self._run_score_kernel(kernels.score_poses_kernel,
+                                      (xa, fk.kernel_args(), *self._ellipsoid_args(ell)), len(xa), obs)
 
     def render(self, kin: Kinematics, parts=None) -> torch.Tensor:
         """Full projection masks ``(N, C, H_max, W_max)`` bool (zero padded for smaller cameras).
@@ -139,11 +138,12 @@ class SilhouetteRenderer:
         N, C = kin.rotations.shape[0], len(self.cameras)
         Hm, Wm = int(self.sizes[:, 1].max()), int(self.sizes[:, 0].max())
         if self.backend == "torch":
-            con = self.conics(kin, parts)
+            con = self._conics(kin, ell)
             out = torch.zeros(N, C, Hm, Wm, dtype=torch.bool, device=con.coef.device)
             for c, (w, h) in enumerate(self.sizes):
                 out[:, c, :h, :w] = reference_masks(con, self.sizes, c)
             return out
         bits = np.zeros((N, C, Hm, (Wm + 63) // 64), np.uint64)
-        kernels.mask_kernel(*self._kernel_args(kin, ell), bits)
+        kernels.mask_kernel(*self._pose_args(kin, ell), self.matrices.KR, self.matrices.Kt, self.sizes,
+                            self.near, bits)
         return torch.from_numpy(unpack_rows(bits, Wm))

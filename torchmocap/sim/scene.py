@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import torch
 
-from ..body.kinematics import BodyModel, Kinematics
+from ..body.kinematics import BodyModel
 from ..body.outer import OuterShape
 from ..cameras.camera import Camera, CameraRig
 from ..cameras.rigs import ceiling_rig, circle_rig
@@ -170,7 +170,7 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
     bar = tqdm(total=len(todo), desc="rendering scene", unit="frame", disable=not progress)
     for s in range(0, len(todo), chunk):
         ts = todo[s:s + chunk]
-        sub = Kinematics(kin.rotations[ts], kin.translations[ts], kin.endpoints[ts])
+        sub = kin[ts]
         masks = renderer.render(sub).numpy()
         centres, axes = posed_ellipsoids(sub, ell)
         for k, t in enumerate(ts):
