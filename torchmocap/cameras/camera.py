@@ -69,6 +69,12 @@ class Camera:
         import cv2
         return cv2.Rodrigues(self.R)[0].reshape(3)
 
+    def pixel_rays(self, pixels: np.ndarray) -> np.ndarray:
+        """Camera-frame directions ``(P, 3)`` (z = 1) of the rays through ``(P, 2)`` pixel
+        coordinates, pinhole model (distortion ignored)."""
+        pixels = np.asarray(pixels, dtype=float).reshape(-1, 2)
+        return np.linalg.solve(self.K, np.c_[pixels, np.ones(len(pixels))].T).T
+
     def scaled(self, factor: float) -> "Camera":
         """The same camera for images resized by ``factor`` (pixel-centre convention kept)."""
         K = self.K.copy()

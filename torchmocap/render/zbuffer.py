@@ -29,7 +29,7 @@ def ray_ellipsoid_depth(centres: np.ndarray, axes: np.ndarray, cam: Camera,
     """Nearest intersection of the rays through ``(P, 2)`` pixel centres with E ellipsoids
     (``centres (E, 3)``, ``axes (E, 3, 3)``, world).  Returns depth ``(P,)`` (inf = miss) and
     the ellipsoid index ``(P,)`` (-1 = miss)."""
-    d = np.linalg.solve(cam.K, np.c_[pixels, np.ones(len(pixels))].T)      # (3, P), z = 1
+    d = cam.pixel_rays(pixels).T                    # (3, P), z = 1
     depth = np.full(len(pixels), np.inf)
     index = np.full(len(pixels), -1, np.int32)
     for e in range(len(centres)):

@@ -58,18 +58,18 @@ class SegmentationNoise:
             field = cv2.GaussianBlur(field, (0, 0), sigma)
             field *= self.jitter_px / max(float(field.std()), 1e-6)
             out = signed + field > 0.5
+        img = out.astype(np.uint8)
         if self.holes > 0 and out.any():
             ys, xs = np.nonzero(out)
             for _ in range(rng.poisson(self.holes)):
                 i = rng.integers(len(xs))
-                _ellipse(out, xs[i], ys[i], self.hole_px, rng, False)
+                _ellipse(img, xs[i], ys[i], self.hole_px, rng, 0)
         for _ in range(rng.poisson(self.blobs) if self.blobs > 0 else 0):
-            _ellipse(out, rng.integers(W), rng.integers(H), self.blob_px, rng, True)
-        return out
+            _ellipse(img, rng.integers(W), rng.integers(H), self.blob_px, rng, 1)
+        return img.astype(bool)
 
 
-def _ellipse(mask: np.ndarray, x: int, y: int, size: float, rng: np.random.Generator, value: bool):
+def _ellipse(img: np.ndarray, x: int, y: int, size: float, rng: np.random.Generator, value: int):
+    """Draw a random filled ellipse of about ``size`` px radius at (x, y) into a uint8 image."""
     axes = (max(1, int(round(size * rng.uniform(0.5, 1.5)))), max(1, int(round(size * rng.uniform(0.5, 1.5)))))
-    img = mask.astype(np.uint8)
-    cv2.ellipse(img, (int(x), int(y)), axes, float(rng.uniform(0, 180)), 0, 360, int(value), -1)
-    mask[...] = img.astype(bool)
+    cv2.ellipse(img, (int(x), int(y)), axes, float(rng.uniform(0, 180)), 0, 360, value, -1)

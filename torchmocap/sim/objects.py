@@ -19,6 +19,16 @@ from ..errors import InputError
 _CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) / 2
 
 
+def project_polygon(cam: Camera, points: np.ndarray) -> np.ndarray | None:
+    """Pinhole image of ``(P, 3)`` world points as int32 pixel coordinates with 4 fractional
+    bits (OpenCV drawing ``shift=4``), or None if any point is within 5 cm of the camera plane."""
+    pc = points @ cam.R.T + cam.t
+    if (pc[:, 2] <= 0.05).any():
+        return None
+    uvw = pc @ cam.K.T
+    return np.round(uvw[:, :2] / uvw[:, 2:] * 16).astype(np.int32)
+
+
 @dataclass(frozen=True)
 class Box:
     """Axis-aligned box: ``centre`` (m, z-up world) and ``size`` (m) along x, y, z."""
@@ -38,22 +48,17 @@ class Box:
 
     def region(self, cam: Camera) -> np.ndarray:
         """``(H, W)`` bool image region of the box in ``cam`` (empty if behind the camera)."""
-        pc = self.corners() @ cam.R.T + cam.t
         w, h = cam.size
         out = np.zeros((h, w), np.uint8)
-        if (pc[:, 2] <= 0.05).any():
-            return out.astype(bool)
-        uvw = pc @ cam.K.T
-        uv = uvw[:, :2] / uvw[:, 2:]
-        hull = cv2.convexHull(np.round(uv * 16).astype(np.int32))
-        cv2.fillConvexPoly(out, hull, 1, lineType=cv2.LINE_8, shift=4)
+        uv = project_polygon(cam, self.corners())
+        if uv is not None:
+            cv2.fillConvexPoly(out, cv2.convexHull(uv), 1, lineType=cv2.LINE_8, shift=4)
         return out.astype(bool)
 
     def ray_depth(self, cam: Camera, pixels: np.ndarray) -> np.ndarray:
         """Depth (camera z, m) at which the rays through ``(P, 2)`` pixels enter the box
         (inf where they miss it); slab method."""
-        d = np.linalg.solve(cam.K, np.c_[pixels, np.ones(len(pixels))].T).T    # (P, 3), z = 1
-        dw = d @ cam.R                                                          # world direction
+        dw = cam.pixel_rays(pixels) @ cam.R                                     # world directions
         o = cam.centre
         lo = np.asarray(self.centre) - np.asarray(self.size) / 2
         hi = np.asarray(self.centre) + np.asarray(self.size) / 2

@@ -28,7 +28,7 @@ from ..render.zbuffer import ray_ellipsoid_depth
 from ..render.conics import posed_ellipsoids
 from .motion import Motion
 from .noise import SegmentationNoise
-from .objects import Box, MovingBox
+from .objects import Box, MovingBox, project_polygon
 
 RIGS = ("circle", "ceiling")
 
@@ -103,24 +103,27 @@ def foot_shadow_polygons(joints: np.ndarray, names: list[str], light=(0.6, 0.3))
 
 
 def _fill_polygon(mask: np.ndarray, cam: Camera, poly: np.ndarray) -> None:
-    pc = poly @ cam.R.T + cam.t
-    if (pc[:, 2] <= 0.05).any():
-        return
-    uvw = pc @ cam.K.T
-    uv = np.round(uvw[:, :2] / uvw[:, 2:] * 16).astype(np.int32)
-    img = mask.view(np.uint8)
-    cv2.fillPoly(img, [uv], 1, lineType=cv2.LINE_8, shift=4)
+    uv = project_polygon(cam, poly)
+    if uv is not None:
+        cv2.fillPoly(mask.view(np.uint8), [uv], 1, lineType=cv2.LINE_8, shift=4)
 
 
-def _floor_depth(cam: Camera):
-    """Function: ``(P, 2)`` pixels -> camera depth of the floor (z = 0) seen through them."""
-    def depth(px: np.ndarray) -> np.ndarray:
-        d = np.linalg.solve(cam.K, np.c_[px, np.ones(len(px))].T).T     # camera rays, z = 1
-        dw = d @ cam.R
-        with np.errstate(divide="ignore"):
-            s = -cam.centre[2] / dw[:, 2]
-        return np.where(s > 0, s, np.inf)
-    return depth
+def _floor_depth(cam: Camera, px: np.ndarray) -> np.ndarray:
+    """Camera depth of the floor (z = 0) seen through ``(P, 2)`` pixels (inf: not seen)."""
+    dw = cam.pixel_rays(px) @ cam.R
+    with np.errstate(divide="ignore"):
+        s = -cam.centre[2] / dw[:, 2]
+    return np.where(s > 0, s, np.inf)
+
+
+def _hide_behind(layer: np.ndarray, region: np.ndarray, box: Box, cam: Camera, depth_of) -> None:
+    """Clear the pixels of ``layer`` inside the box's image ``region`` where the box is nearer
+    than ``depth_of((P, 2) pixels)``."""
+    ys, xs = np.nonzero(layer & region)
+    if len(xs):
+        px = np.c_[xs, ys].astype(float)
+        hidden = box.ray_depth(cam, px) < depth_of(px)
+        layer[ys[hidden], xs[hidden]] = False
 
 
 def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOptions(), *,
@@ -155,13 +158,10 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
                        render_lengths=model.lengths, render_scale=1.0,
                        tracking_lengths=track_lengths, tracking_scale=track_scale)
     renderer = SilhouetteRenderer(cams, ell)
-    regions = [np.zeros((c.size[1], c.size[0]), bool) for c in cams]
-    for box in options.occluders:
-        for r, c in zip(regions, cams):
-            r |= box.region(c)
+    box_regions = [[box.region(c) for c in cams] for box in options.occluders]   # static
     if options.occluders:
-        for r, c in zip(regions, cams):
-            write_mask(out / "blocking" / f"{c.name}.png", ~r)
+        for ci, c in enumerate(cams):
+            write_mask(out / "blocking" / f"{c.name}.png", ~np.any([r[ci] for r in box_regions], axis=0))
     names = list(model.joint_names)
     joints = kin.joints.numpy()
     todo = [t for t in range(T) if not (resume and all(
@@ -183,15 +183,10 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
                     for poly in foot_shadow_polygons(joints[t], names):
                         _fill_polygon(shadow, cam, poly)
                     shadow &= ~m
-                for box in options.occluders:          # static occluders hide body and shadow
-                    region = box.region(cam)
-                    for layer, depth_of in ((m, lambda px: ray_ellipsoid_depth(
-                            centres[k].numpy(), axes[k].numpy(), cam, px)[0]), (shadow, _floor_depth(cam))):
-                        ys, xs = np.nonzero(layer & region)
-                        if len(xs):
-                            px = np.c_[xs, ys].astype(float)
-                            hidden = box.ray_depth(cam, px) < depth_of(px)
-                            layer[ys[hidden], xs[hidden]] = False
+                for box, regions in zip(options.occluders, box_regions):   # hide body and shadow
+                    _hide_behind(m, regions[ci], box, cam, lambda px: ray_ellipsoid_depth(
+                        centres[k].numpy(), axes[k].numpy(), cam, px)[0])
+                    _hide_behind(shadow, regions[ci], box, cam, lambda px: _floor_depth(cam, px))
                 m |= shadow
                 dyn = np.zeros_like(m)
                 for obj in options.dynamic_objects:
@@ -207,7 +202,7 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
     if video:
         write_mask_videos(out, cams, T, motion.fps)
     if sheet:
-        contact_sheet(out / "contact_sheet.png", out, cams, joints, T)
+        contact_sheet(out / "contact_sheet.png", out, cams, joints, names, T)
     write_scene_meta(out, {**meta, "complete": True})
     return out
 
@@ -232,17 +227,17 @@ def write_mask_videos(root: Path, cams: list[Camera], frames: int, fps: float) -
     return paths
 
 
-def contact_sheet(path: Path, root: Path, cams: list[Camera], joints: np.ndarray, frames: int,
-                  rows: int = 5) -> Path:
+def contact_sheet(path: Path, root: Path, cams: list[Camera], joints: np.ndarray,
+                  joint_names: list[str], frames: int, rows: int = 5) -> Path:
     """A grid of frames x cameras: foreground masks (white), blocked regions (red tint) and the
-    ground-truth joints projected (orange dots)."""
+    ground-truth joints ``(T, J, 3)`` named ``joint_names`` projected (orange dots)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     shown = np.unique(np.linspace(0, frames - 1, min(rows, frames)).round().astype(int))
     rig = CameraRig(cams)
-    keep = [i for i, n in enumerate(BodyModel().joint_names) if n != "SEH'"]  # SEH' is not anatomical
+    keep = [i for i, n in enumerate(joint_names) if n != "SEH'"]  # SEH' is not anatomical
     uv = rig.project(torch.as_tensor(joints[shown][:, keep])).numpy()
     blocking = None
     if (root / "blocking").exists():
