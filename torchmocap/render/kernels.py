@@ -195,7 +195,7 @@ def score_poses_kernel(x, fk, parts, cl, rad, KR, Kt, sizes, near, bits_fb, bits
     ``fk`` the constant arguments of :func:`torchmocap.body.kinematics_fast.fk_pose`."""
     N = x.shape[0]
     E = parts.shape[0]
-    J = fk[9].shape[0]
+    J = fk[9].shape[0]            # fk[9]: parents (J,), see FastKinematics.kernel_args
     Hmax = bits_fb.shape[1]
     for blk in nb.prange((N + BLOCK - 1) // BLOCK):
         rows = np.zeros((Hmax, bits_fb.shape[2]), np.uint64)
