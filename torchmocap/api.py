@@ -204,8 +204,8 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
                fps: float = 25.0, rig: str = "circle", cameras: int = 3, size: str = "384x288",
                jitter: float = 0.0, holes: float = 0.0, blobs: float = 0.0, shadows: bool = False,
                length_error: float = 0.0, scale_error: float = 0.0, occluder: bool = False,
-               dynamic_objects: int = 0, seed: int = 0, video: bool = False, sheet: bool = True,
-               resume: bool = False, progress: bool = True) -> tuple[Path, int]:
+               dynamic_objects: int = 0, seed: int = 0, dof_set: str = "full", video: bool = False,
+               sheet: bool = True, resume: bool = False, progress: bool = True) -> tuple[Path, int]:
     """Render a synthetic scene folder (see ``torchmocap scene --help``); returns (folder, frames)."""
     from .sim.motion import mocap_motion
     from .sim.noise import SegmentationNoise
@@ -220,5 +220,7 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
         motion = builtin_scene_motion(frames, fps)
     else:
         motion = mocap_motion(source, fps, asf=asf, start=start, duration=duration, progress=progress)
+    if dof_set != "full":
+        motion = motion.restricted(dof_set)
     path = write_scene(out, motion, options, resume=resume, video=video, sheet=sheet, progress=progress)
     return path, len(motion.poses)

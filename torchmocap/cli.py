@@ -106,6 +106,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="add a static table-like occluder in front of the subject (blocking layer)")
     s.add_argument("--dynamic-objects", type=int, default=0,
                    help="number of moving non-human foreground objects (default: 0)")
+    s.add_argument("--dof-set", default="full",
+                   help="project the motion onto this d.o.f. set first, so that a tracker of that "
+                   "set can represent the ground truth exactly, e.g. tracking (default: %(default)s = as is)")
     s.add_argument("--seed", type=int, default=0, help="random seed of every realism control (default: %(default)s)")
     s.add_argument("--video", action="store_true", help="also write one mask video per camera")
     s.add_argument("--no-sheet", action="store_true", help="do not write contact_sheet.png")
@@ -155,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
                                      shadows=args.shadows, length_error=args.length_error,
                                      scale_error=args.scale_error, occluder=args.occluder,
                                      dynamic_objects=args.dynamic_objects, seed=args.seed,
-                                     video=args.video, sheet=not args.no_sheet, resume=args.resume)
+                                     dof_set=args.dof_set, video=args.video, sheet=not args.no_sheet, resume=args.resume)
             print(f"wrote scene {path} ({n} frames)")
         elif args.command == "mesh":
             api.export_mesh(args.poses, args.out, args.frame, args.scale)

@@ -17,7 +17,7 @@ from numba.extending import intrinsic
 
 from ..body.kinematics_fast import fk_pose
 
-#: particles per parallel work item (scratch buffers are allocated once per block)
+#: most particles per parallel work item (scratch buffers are allocated once per block)
 BLOCK = 64
 _ONES = np.uint64(0xFFFFFFFFFFFFFFFF)
 
@@ -32,6 +32,13 @@ def _popcount(typingctx, x):  # pragma: no cover - compiled
         return builder.ctpop(args[0])
 
     return types.uint64(types.uint64), codegen
+
+
+def block_size(n: int) -> int:
+    """Particles per parallel work item for a batch of n: at most :data:`BLOCK`, and small
+    enough that small batches (partitioned sampling scores tens of particles) still give every
+    thread several work items."""
+    return max(1, min(BLOCK, -(-n // (4 * nb.get_num_threads()))))
 
 
 @nb.njit(cache=True)
@@ -168,21 +175,22 @@ def _score_particle(cw, Aw, KR, Kt, sizes, near, rows, bits_fb, bits_b, has_bloc
 
 @nb.njit(parallel=True, cache=True)
 def score_kernel(R, T, parts, cl, rad, KR, Kt, sizes, near, bits_fb, bits_b, has_block, n_fg,
-                 out_err, out_proj, out_ovl):  # pragma: no cover - compiled
+                 out_err, out_proj, out_ovl, block):  # pragma: no cover - compiled
     """Shape error of N particles in C cameras.
 
     R ``(N, J, 3, 3)``, T ``(N, J, 3)`` part frames; parts/cl/rad: the E ellipsoids; bits_fb
     ``(C, H, words)`` bit-packed AND(I_F, I_B); bits_b the same of I_B (read if has_block);
     n_fg ``(C,)`` = COUNT(AND(I_F, I_B)).  Writes ``(N, C)`` XOR error, COUNT(P), COUNT(P AND F).
+    ``block``: particles per parallel work item (see :func:`block_size`).
     """
     N = R.shape[0]
     E = parts.shape[0]
     Hmax = bits_fb.shape[1]
-    for blk in nb.prange((N + BLOCK - 1) // BLOCK):
+    for blk in nb.prange((N + block - 1) // block):
         rows = np.zeros((Hmax, bits_fb.shape[2]), np.uint64)
         cw = np.empty((E, 3))
         Aw = np.empty((E, 3, 3))
-        for n in range(blk * BLOCK, min(N, (blk + 1) * BLOCK)):
+        for n in range(blk * block, min(N, (blk + 1) * block)):
             _world_ellipsoids(R, T, n, parts, cl, rad, cw, Aw)
             _score_particle(cw, Aw, KR, Kt, sizes, near, rows, bits_fb, bits_b, has_block, n_fg, n,
                             out_err, out_proj, out_ovl)
@@ -190,21 +198,21 @@ def score_kernel(R, T, parts, cl, rad, KR, Kt, sizes, near, bits_fb, bits_b, has
 
 @nb.njit(parallel=True, cache=True)
 def score_poses_kernel(x, fk, parts, cl, rad, KR, Kt, sizes, near, bits_fb, bits_b, has_block,
-                       n_fg, out_err, out_proj, out_ovl):  # pragma: no cover - compiled
+                       n_fg, out_err, out_proj, out_ovl, block):  # pragma: no cover - compiled
     """:func:`score_kernel` fused with forward kinematics: ``x (N, D)`` float32 reduced poses,
     ``fk`` the constant arguments of :func:`torchmocap.body.kinematics_fast.fk_pose`."""
     N = x.shape[0]
     E = parts.shape[0]
     J = fk[9].shape[0]            # fk[9]: parents (J,), see FastKinematics.kernel_args
     Hmax = bits_fb.shape[1]
-    for blk in nb.prange((N + BLOCK - 1) // BLOCK):
+    for blk in nb.prange((N + block - 1) // block):
         rows = np.zeros((Hmax, bits_fb.shape[2]), np.uint64)
         cw = np.empty((E, 3))
         Aw = np.empty((E, 3, 3))
         R = np.empty((1, J, 3, 3), np.float32)
         T = np.empty((1, J, 3), np.float32)
         Rl = np.empty((3, 3), np.float32)
-        for n in range(blk * BLOCK, min(N, (blk + 1) * BLOCK)):
+        for n in range(blk * block, min(N, (blk + 1) * block)):
             fk_pose(x, n, fk[0], fk[1], fk[2], fk[3], fk[4], fk[5], fk[6], fk[7], fk[8], fk[9],
                     fk[10], R[0], T[0], Rl)
             _world_ellipsoids(R, T, 0, parts, cl, rad, cw, Aw)

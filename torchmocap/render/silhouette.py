@@ -63,6 +63,7 @@ class SilhouetteRenderer:
         self.chunk = int(chunk)
         self.matrices = CameraMatrices.from_cameras(self.cameras, allow_distortion)
         self.sizes = self.matrices.sizes
+        self._arg_cache: dict = {}
 
     def observe(self, foreground, blocking=None) -> ForegroundObservation:
         """Preprocess one frame's C foreground masks (and optional blocking layers I_B)."""
@@ -76,15 +77,22 @@ class SilhouetteRenderer:
             raise InputError(f"no outer ellipsoid is attached to the parts {list(parts)}")
         return ell
 
-    @staticmethod
-    def _ellipsoid_args(ell: Ellipsoids):
-        return (ell.parts.numpy().astype(np.int64), np.ascontiguousarray(ell.centres.double().numpy()),
-                np.ascontiguousarray(ell.radii.double().numpy()))
+    def _ellipsoid_args(self, parts) -> tuple:
+        """Kernel arrays (parts, centres, radii) of the ellipsoids of ``parts``, cached: a
+        tracker renders the same few part subsets thousands of times."""
+        key = None if parts is None else tuple(sorted(int(p) for p in parts))
+        args = self._arg_cache.get(key)
+        if args is None:
+            ell = self._ellipsoids(parts)
+            args = (ell.parts.numpy().astype(np.int64), np.ascontiguousarray(ell.centres.double().numpy()),
+                    np.ascontiguousarray(ell.radii.double().numpy()))
+            self._arg_cache[key] = args
+        return args
 
-    def _pose_args(self, kin: Kinematics, ell: Ellipsoids) -> tuple:
+    def _pose_args(self, kin: Kinematics, parts) -> tuple:
         R = np.ascontiguousarray(kin.rotations.detach().cpu().numpy())
         T = np.ascontiguousarray(kin.translations.detach().cpu().numpy())
-        return (R, T, *self._ellipsoid_args(ell))
+        return (R, T, *self._ellipsoid_args(parts))
 
     def _check_obs(self, obs: ForegroundObservation) -> None:
         if not np.array_equal(obs.sizes, self.sizes):
@@ -103,20 +111,21 @@ class SilhouetteRenderer:
         """Run a numba score kernel whose arguments start with ``pose_args`` for n particles."""
         err, proj, ovl = (np.empty((n, len(self.cameras)), np.int64) for _ in range(3))
         kernel(*pose_args, self.matrices.KR, self.matrices.Kt, self.sizes, self.near, obs.bits_fb,
-               obs.bits_b, obs.blocking is not None, obs.n_foreground, err, proj, ovl)
+               obs.bits_b, obs.blocking is not None, obs.n_foreground, err, proj, ovl,
+               kernels.block_size(n))
         return ShapeScores(torch.from_numpy(err), torch.from_numpy(proj), torch.from_numpy(ovl))
 
     def score(self, kin: Kinematics, obs: ForegroundObservation, parts=None) -> ShapeScores:
         """Shape errors of the N posed bodies in ``kin`` against ``obs``."""
         self._check_obs(obs)
-        ell = self._ellipsoids(parts)
         if self.backend == "torch":
             dev = kin.rotations.device
             fg = [torch.as_tensor(m, device=dev) for m in obs.foreground]
             bl = None if obs.blocking is None else [torch.as_tensor(m, device=dev) for m in obs.blocking]
-            err, proj, ovl = reference_scores(self._conics(kin, ell), self.sizes, fg, bl, self.chunk)
+            err, proj, ovl = reference_scores(self._conics(kin, self._ellipsoids(parts)), self.sizes,
+                                              fg, bl, self.chunk)
             return ShapeScores(err, proj, ovl)
-        return self._run_score_kernel(kernels.score_kernel, self._pose_args(kin, ell),
+        return self._run_score_kernel(kernels.score_kernel, self._pose_args(kin, parts),
                                       kin.rotations.shape[0], obs)
 
     def score_poses(self, x, fk: FastKinematics, obs: ForegroundObservation, parts=None) -> ShapeScores:
@@ -127,23 +136,21 @@ class SilhouetteRenderer:
             return self.score(fk(x), obs, parts)
         xa = fk.check_poses(x)
         self._check_obs(obs)
-        ell = self._ellipsoids(parts)
         return self._run_score_kernel(kernels.score_poses_kernel,
-                                      (xa, fk.kernel_args(), *self._ellipsoid_args(ell)), len(xa), obs)
+                                      (xa, fk.kernel_args(), *self._ellipsoid_args(parts)), len(xa), obs)
 
     def render(self, kin: Kinematics, parts=None) -> torch.Tensor:
         """Full projection masks ``(N, C, H_max, W_max)`` bool (zero padded for smaller cameras).
         Meant for small N: visualisation and synthetic observations."""
-        ell = self._ellipsoids(parts)
         N, C = kin.rotations.shape[0], len(self.cameras)
         Hm, Wm = int(self.sizes[:, 1].max()), int(self.sizes[:, 0].max())
         if self.backend == "torch":
-            con = self._conics(kin, ell)
+            con = self._conics(kin, self._ellipsoids(parts))
             out = torch.zeros(N, C, Hm, Wm, dtype=torch.bool, device=con.coef.device)
             for c, (w, h) in enumerate(self.sizes):
                 out[:, c, :h, :w] = reference_masks(con, self.sizes, c)
             return out
         bits = np.zeros((N, C, Hm, (Wm + 63) // 64), np.uint64)
-        kernels.mask_kernel(*self._pose_args(kin, ell), self.matrices.KR, self.matrices.Kt, self.sizes,
+        kernels.mask_kernel(*self._pose_args(kin, parts), self.matrices.KR, self.matrices.Kt, self.sizes,
                             self.near, bits)
         return torch.from_numpy(unpack_rows(bits, Wm))

@@ -23,6 +23,16 @@ class Motion:
     fps: float
     source: str
 
+    def restricted(self, dof_set: str) -> "Motion":
+        """The motion projected onto a d.o.f. set (``configs/body/dof_sets.yaml``): parameters
+        outside it are set to the null pose's and coupled spine joints to their least-squares
+        coupled values, so that a tracker of that set can represent the ground truth exactly."""
+        from ..body.pose import PoseSpace, load_dof_set
+        tables = BodyModel().tables
+        space = PoseSpace(tables, load_dof_set(tables, dof_set))
+        poses = space.to_full(space.clamp(space.from_full(self.poses.double())))
+        return Motion(poses, self.lengths, self.fps, f"{self.source}, restricted to the {dof_set!r} d.o.f. set")
+
 
 def builtin_motion(model: BodyModel, frames: int = 75, fps: float = 25.0) -> torch.Tensor:
     """A short built-in motion needing no data: stepping in place while raising the arms and

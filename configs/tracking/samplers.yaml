@@ -1,0 +1,122 @@
+# Sampling strategies of the pose tracker (thesis ch. 4).
+#
+# `partitions` names groups of reduced pose parameters (fnmatch patterns over the names of the
+# d.o.f. set, e.g. "OSL.*"; patterns that match nothing in the active set are ignored, so one
+# file serves several d.o.f. sets).  A partition list item may join partitions with "+".
+#
+# A preset is a list of `stages`, run in order every frame:
+#   - an annealing stage: {params, layers, particles, [estimates]} is an annealed particle filter
+#     (Alg 4.4) over the parameters `params` ("all" = the whole state).  `estimates` (default:
+#     `params`) are the parameters counted as estimated afterwards: later stages render only the
+#     body parts whose pose those parameters fix (partial renders, thesis 4.4.2).
+#     layers/particles may be "auto": eqs 4.40-4.41, M = floor(2 sqrt(d)), N = 20 d / bf (>= 20).
+#   - a `sequence` stage: {sequence: [p1, p2, ...], layers, particles} runs one annealing stage
+#     per partition in turn (PS with layers = 1, IHS with more).
+#   - a `branches` stage: {branches: [[...], [...]], layers, particles}: parallel partitioning
+#     schemes (thesis 4.5.2); every branch is a sequence over the same parameters, particles are
+#     split between the branches (bf = number of branches), and the final sets are merged and
+#     re-weighted together.
+# Preset keys besides `stages`:
+#   diffusion: constant | variance | covariance  (4.4.1, 4.4.1.1; VSD / CSD)
+#   final_std_ratio: r, the diffusion std of a stage's last layer relative to its first (4.42)
+#   beta: exponent of eq 4.29 on the relative weights (4.27) in every layer
+#   adaptive: adaptive sample sets (eqs 4.42-4.46) for every annealing stage
+#   estimate: best | mean  (the best particle, or the weighted mean of the final set)
+
+partitions:
+  torso: ["BEC.*", "LS.*", "US.*"]
+  pelvis_lower_torso: ["BEC.*", "LS.*"]
+  upper_torso: ["US.*"]
+  head: ["HS.*"]
+  thigh_L: ["OSL.rn", "OSL.rb"]
+  shank_L: ["OSL.rt", "USL.*", "FUL.*", "FBL.*"]
+  thigh_R: ["OSR.rn", "OSR.rb"]
+  shank_R: ["OSR.rt", "USR.*", "FUR.*", "FBR.*"]
+  upper_arm_L: ["SBL.*", "OAL.rn", "OAL.rb"]
+  forearm_L: ["OAL.rt", "UAL.*", "HAL.*", "FIL.*"]
+  upper_arm_R: ["SBR.*", "OAR.rn", "OAR.rb"]
+  forearm_R: ["OAR.rt", "UAR.*", "HAR.*", "FIR.*"]
+
+presets:
+  sir:
+    description: sampling importance resampling (Alg 4.3), one layer over the full state
+    diffusion: constant
+    stages:
+      - {params: all, layers: 1, particles: 10000}
+
+  apf:
+    description: annealed particle filter (Alg 4.4), 20 layers x 500 particles
+    diffusion: constant
+    stages:
+      - {params: all, layers: 20, particles: 500}
+
+  apf_vsd:
+    description: APF with variance-scaled diffusion, 20 layers x 500 particles
+    diffusion: variance
+    stages:
+      - {params: all, layers: 20, particles: 500}
+
+  apf_csd:
+    description: APF with covariance-scaled diffusion (4.4.1.1), 20 layers x 500 particles
+    diffusion: covariance
+    stages:
+      - {params: all, layers: 20, particles: 500}
+
+  ps:
+    description: partitioned sampling (4.4.2), 11 partitions x 900 particles, one layer each
+    stages:
+      - sequence: [pelvis_lower_torso, upper_torso, thigh_L, shank_L, thigh_R, shank_R,
+                   upper_arm_L, forearm_L, upper_arm_R, forearm_R, head]
+        layers: 1
+        particles: 900
+
+  ihs:
+    description: iterative hierarchical sampling (4.5.1, Fig 4.20) - torso with thighs annealed
+      over 10 layers x 600 particles, then 9 limb partitions of 2 layers x 200 particles
+    stages:
+      - {params: [torso, thigh_L, thigh_R], layers: 10, particles: 600}
+      - sequence: [shank_L, shank_R, upper_arm_L, forearm_L, upper_arm_R, forearm_R, head]
+        layers: 2
+        particles: 200
+
+  bihs:
+    description: branched iterative hierarchical sampling (4.5.2, Fig 4.14) at the thesis's
+      setting - an APF over the full state (10 layers x 800 particles) that estimates the torso,
+      then 5 partitioning schemes for the legs and 5 for arms and head (eqs 4.40-4.41 per partition)
+    stages:
+      - {params: all, estimates: [torso], layers: 10, particles: 800}
+      - &legs
+        branches:
+          - [thigh_L, shank_L, thigh_R, shank_R]
+          - [thigh_R, shank_R, thigh_L, shank_L]
+          - [thigh_L+thigh_R, shank_L+shank_R]
+          - [thigh_L+shank_L, thigh_R+shank_R]
+          - [thigh_R+shank_R, thigh_L+shank_L]
+        layers: auto
+        particles: auto
+      - &arms
+        branches:
+          - [head, upper_arm_L, forearm_L, upper_arm_R, forearm_R]
+          - [head, upper_arm_R, forearm_R, upper_arm_L, forearm_L]
+          - [upper_arm_L+upper_arm_R, forearm_L+forearm_R, head]
+          - [upper_arm_L+forearm_L, upper_arm_R+forearm_R, head]
+          - [head+upper_arm_L+upper_arm_R, forearm_L+forearm_R]
+        layers: auto
+        particles: auto
+
+  bihs_adaptive:
+    description: BIHS with adaptive sample sets (4.5.3, eqs 4.42-4.46) and covariance-scaled
+      diffusion
+    adaptive: true
+    diffusion: covariance
+    stages:
+      - {params: all, estimates: [torso], layers: 10, particles: 800}
+      - *legs
+      - *arms
+
+  bihs_fast:
+    description: BIHS with about a third of the particle evaluations (10 layers x 200 particles)
+    stages:
+      - {params: all, estimates: [torso], layers: 10, particles: 200}
+      - *legs
+      - *arms

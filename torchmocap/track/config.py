@@ -1,0 +1,214 @@
+"""Sampler presets (``configs/tracking/samplers.yaml``) resolved against a d.o.f. set.
+
+A preset becomes a :class:`SamplerConfig`: a tuple of stages, each an :class:`AnnealStage`
+(an annealed particle filter over some reduced parameters) or a :class:`BranchStage` (parallel
+partitioning schemes whose final particle sets are merged).  SIR, APF, PS, IHS and BIHS are all
+expressed this way (see the YAML file's header).
+"""
+from __future__ import annotations
+
+import fnmatch
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from ..body.pose import PoseSpace
+from ..config import config_dir, load_yaml
+from ..errors import FormatError, InputError
+
+DIFFUSION = ("constant", "variance", "covariance")
+ESTIMATES = ("best", "mean")
+MIN_PARTICLES = 20
+
+
+@dataclass(frozen=True)
+class AnnealStage:
+    """An APF over ``params`` (reduced indices); afterwards ``estimates`` count as estimated."""
+
+    label: str
+    params: tuple[int, ...]
+    estimates: tuple[int, ...]
+    layers: int
+    particles: int
+
+    @property
+    def evaluations(self) -> int:
+        return self.layers * self.particles
+
+
+@dataclass(frozen=True)
+class BranchStage:
+    """Parallel partitioning schemes: every branch is a sequence of annealing stages over the
+    same parameters; their final sets are merged and re-weighted together (thesis Fig 4.13)."""
+
+    label: str
+    branches: tuple[tuple[AnnealStage, ...], ...]
+
+    @property
+    def evaluations(self) -> int:
+        return sum(s.evaluations for b in self.branches for s in b)
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    """A resolved sampling strategy (see ``configs/tracking/samplers.yaml``)."""
+
+    name: str
+    description: str
+    stages: tuple[AnnealStage | BranchStage, ...]
+    diffusion: str = "constant"
+    final_std_ratio: float = 0.1
+    beta: float = 8.0
+    adaptive: bool = False
+    estimate: str = "best"
+    elitist: bool = True
+
+    @property
+    def evaluations(self) -> int:
+        """Nominal particle evaluations per frame (fewer with adaptive sample sets)."""
+        return sum(s.evaluations for s in self.stages)
+
+    def scaled(self, factor: float) -> "SamplerConfig":
+        """The same strategy with every particle count multiplied by ``factor`` (>= 20 each)."""
+        def sc(s: AnnealStage) -> AnnealStage:
+            return replace(s, particles=max(MIN_PARTICLES, int(round(s.particles * factor))))
+        stages = tuple(sc(s) if isinstance(s, AnnealStage) else
+                       replace(s, branches=tuple(tuple(sc(x) for x in b) for b in s.branches))
+                       for s in self.stages)
+        return replace(self, stages=stages)
+
+    def summary(self) -> str:
+        lines = [f"{self.name}: {self.description}".rstrip(": "),
+                 f"  diffusion {self.diffusion}, final std ratio {self.final_std_ratio:g}, beta "
+                 f"{self.beta:g}, adaptive {self.adaptive}, estimate {self.estimate}; "
+                 f"nominal {self.evaluations} evaluations per frame"]
+        for s in self.stages:
+            if isinstance(s, AnnealStage):
+                lines.append(f"  {s.label}: {len(s.params)} d.o.f., {s.layers} layers x {s.particles}")
+            else:
+                lines.append(f"  {s.label}: {len(s.branches)} branches")
+                for b in s.branches:
+                    lines.append("    " + " -> ".join(f"{x.label} ({len(x.params)}d, {x.layers}x{x.particles})"
+                                                     for x in b))
+        return "\n".join(lines)
+
+
+def presets_path() -> Path:
+    return config_dir() / "tracking" / "samplers.yaml"
+
+
+def available_presets(path: str | Path | None = None) -> list[str]:
+    return list(_load(path)[1])
+
+
+def _load(path) -> tuple[dict, dict, Path]:
+    path = Path(path) if path is not None else presets_path()
+    data = load_yaml(path)
+    if not isinstance(data, dict) or "presets" not in data or "partitions" not in data:
+        raise FormatError(path, "expected the keys 'partitions' and 'presets'")
+    return data["partitions"], data["presets"], path
+
+
+def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) -> SamplerConfig:
+    """Resolve preset ``name`` of the presets file (default ``configs/tracking/samplers.yaml``)
+    against the parameters of ``space``.  Raises :class:`FormatError` naming the file and field."""
+    partitions, presets, path = _load(path)
+    if name not in presets:
+        raise InputError(f"unknown sampler preset {name!r}; {path} defines: {', '.join(presets)}")
+    p = presets[name]
+    where = f"presets.{name}"
+
+    def fail(msg: str, field: str):
+        raise FormatError(path, msg, field=f"{where}.{field}")
+
+    def resolve(expr, field) -> tuple[int, ...]:
+        """Partition expression(s) -> sorted reduced indices ("all", "a+b", or a list of them)."""
+        if expr == "all":
+            return tuple(range(space.dim))
+        items = expr if isinstance(expr, list) else [expr]
+        out = set()
+        for item in items:
+            for part in str(item).split("+"):
+                if part not in partitions:
+                    fail(f"unknown partition {part!r}; defined: {', '.join(partitions)}", field)
+                for pat in partitions[part]:
+                    out.update(i for i, n in enumerate(space.names) if fnmatch.fnmatchcase(n, pat))
+        return tuple(sorted(out))
+
+    def count(value, d, bf, field, kind) -> int:
+        if value == "auto":
+            return max(1, math.floor(2 * math.sqrt(d))) if kind == "layers" else \
+                max(MIN_PARTICLES, math.ceil(20 * d / bf))
+        try:
+            v = int(value)
+        except (TypeError, ValueError):
+            fail(f"{kind} must be a positive integer or 'auto', got {value!r}", field)
+        if v < 1:
+            fail(f"{kind} must be positive, got {v}", field)
+        return v if kind == "layers" else max(MIN_PARTICLES, math.ceil(v / bf))
+
+    def stage(label, params, estimates, spec, bf, field) -> AnnealStage | None:
+        if not params:
+            return None
+        return AnnealStage(label, params, estimates, count(spec.get("layers", 1), len(params), bf, field, "layers"),
+                           count(spec.get("particles", 100), len(params), bf, field, "particles"))
+
+    def sequence(items, spec, bf, field) -> tuple[AnnealStage, ...]:
+        out = []
+        for k, item in enumerate(items):
+            params = resolve(item, f"{field}[{k}]")
+            s = stage(str(item), params, params, spec, bf, f"{field}[{k}]")
+            if s is not None:
+                out.append(s)
+        return tuple(out)
+
+    stages: list[AnnealStage | BranchStage] = []
+    specs = p.get("stages")
+    if not isinstance(specs, list) or not specs:
+        fail("a preset needs a non-empty list of stages", "stages")
+    for i, spec in enumerate(specs):
+        field = f"stages[{i}]"
+        if not isinstance(spec, dict):
+            fail("a stage must be a mapping", field)
+        if "branches" in spec:
+            bf = len(spec["branches"])
+            branches = tuple(b for b in (sequence(seq, spec, bf, f"{field}.branches[{k}]")
+                                         for k, seq in enumerate(spec["branches"])) if b)
+            covered = {frozenset(i for s in b for i in s.params) for b in branches}
+            if len(covered) > 1:
+                fail("every branch must estimate the same parameters", field)
+            if branches:
+                stages.append(BranchStage(f"branches {i}", branches))
+        elif "sequence" in spec:
+            stages.extend(sequence(spec["sequence"], spec, 1, f"{field}.sequence"))
+        elif "params" in spec:
+            params = resolve(spec["params"], f"{field}.params")
+            est = resolve(spec["estimates"], f"{field}.estimates") if "estimates" in spec else params
+            label = "all" if spec["params"] == "all" else "+".join(map(str, spec["params"])) \
+                if isinstance(spec["params"], list) else str(spec["params"])
+            s = stage(label, params, est, spec, 1, field)
+            if s is not None:
+                stages.append(s)
+        else:
+            fail("a stage needs 'params', 'sequence' or 'branches'", field)
+    cfg = SamplerConfig(name, str(p.get("description", "")).strip(), tuple(stages),
+                        diffusion=str(p.get("diffusion", "constant")),
+                        final_std_ratio=float(p.get("final_std_ratio", 0.1)), beta=float(p.get("beta", 8.0)),
+                        adaptive=bool(p.get("adaptive", False)), estimate=str(p.get("estimate", "best")),
+                        elitist=bool(p.get("elitist", True)))
+    if cfg.diffusion not in DIFFUSION:
+        fail(f"diffusion must be one of {DIFFUSION}, got {cfg.diffusion!r}", "diffusion")
+    if cfg.estimate not in ESTIMATES:
+        fail(f"estimate must be one of {ESTIMATES}, got {cfg.estimate!r}", "estimate")
+    if not 0 < cfg.final_std_ratio <= 1:
+        fail(f"final_std_ratio must be in (0, 1], got {cfg.final_std_ratio}", "final_std_ratio")
+    estimated = set()
+    for s in cfg.stages:
+        if isinstance(s, AnnealStage):
+            estimated.update(s.estimates)
+        else:
+            estimated.update(i for x in s.branches[0] for i in x.params)
+    missing = [space.names[i] for i in range(space.dim) if i not in estimated]
+    if missing:
+        fail(f"no stage estimates {', '.join(missing)}", "stages")
+    return cfg

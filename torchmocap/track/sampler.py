@@ -1,0 +1,145 @@
+"""One time step of a sampling strategy: annealing stages, partitions and branches (thesis
+Algs 4.3-4.4, 4.4.2, 4.5) over a scoring function.
+
+Every strategy is a sequence of stages (:mod:`.config`).  An annealing stage runs layers of
+resample -> diffuse (only its parameters) -> score -> weight.  Scoring renders the body parts
+whose pose is fixed by the parameters estimated so far (partial renders, 4.4.2).  A branch
+stage runs several partitioning sequences from the same incoming set and merges their final
+sets; they end on the same render set, so their errors are comparable and the merged set is
+re-weighted with eq 4.27 over all of them (thesis Fig 4.13, the last per-branch update omitted).
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+
+from ..body.pose import PoseSpace
+from ..observe.weights import WeightFunction
+from .config import MIN_PARTICLES, AnnealStage, BranchStage, SamplerConfig
+from .particles import ParticleSet, gaussian_noise, systematic_resample, weighted_covariance
+
+#: ``score(x (N, D) float64, parts or None) -> (N,) float64 shape errors``
+ScoreFn = Callable[[torch.Tensor, "tuple[int, ...] | None"], torch.Tensor]
+
+
+def own_parameters(space: PoseSpace, n_parts: int) -> list[set[int]]:
+    """For every body part, the reduced parameters that rotate (or, for the pelvis, move) it."""
+    own: list[set[int]] = [set() for _ in range(n_parts)]
+    for k, s in enumerate(space.src.tolist()):
+        if s >= 0:
+            own[0 if k < 3 else (k - 3) // 3].add(s)
+    return own
+
+
+class RenderSets:
+    """Which body parts to render once some parameters are estimated: a part is drawn when it
+    and each of its ancestors either has no free parameter or has at least one estimated (so a
+    thigh is drawn once its swing is estimated, even if its torsion belongs to the shank's
+    partition, as in the thesis's partitioning)."""
+
+    def __init__(self, space: PoseSpace, parents: list[int]):
+        self.own = own_parameters(space, len(parents))
+        self.parents = parents
+        self._cache: dict[frozenset, tuple[int, ...] | None] = {}
+
+    def __call__(self, estimated: frozenset[int]) -> tuple[int, ...] | None:
+        """Parts to render (``None`` = the whole body)."""
+        if estimated not in self._cache:
+            ok = []
+            for p in range(len(self.parents)):
+                ready = not self.own[p] or bool(self.own[p] & estimated)
+                ok.append(ready and (self.parents[p] < 0 or ok[self.parents[p]]))
+            self._cache[estimated] = None if all(ok) else tuple(p for p, v in enumerate(ok) if v)
+        return self._cache[estimated]
+
+
+class Sampler:
+    """Runs a :class:`SamplerConfig` for one frame.
+
+    Args:
+        config: the strategy.
+        space: the d.o.f. set (limits, wrapping of pelvis rotations).
+        parents: ``(J,)`` parent part indices of the body model (for partial renders).
+        sigma: ``(D,)`` motion-model standard deviations per frame (eq 4.19).
+    """
+
+    def __init__(self, config: SamplerConfig, space: PoseSpace, parents: list[int], sigma: torch.Tensor):
+        self.config = config
+        self.space = space
+        self.sigma = sigma.double()
+        self.render_sets = RenderSets(space, list(parents))
+        self.weight = WeightFunction("power", beta=config.beta)
+        self.wrap = space.is_pelvis_rotation.clone()
+
+    def step(self, prev: ParticleSet, score: ScoreFn, generator: torch.Generator) -> ParticleSet:
+        """Particle set of the new frame from the previous frame's set."""
+        cur = prev
+        estimated: frozenset[int] = frozenset()
+        for stage in self.config.stages:
+            if isinstance(stage, AnnealStage):
+                cur = self._anneal(cur, stage, estimated, score, generator)
+                estimated = estimated | set(stage.estimates)
+            else:
+                cur, estimated = self._branches(cur, stage, estimated, score, generator)
+        return cur
+
+    def estimate(self, final: ParticleSet) -> torch.Tensor:
+        """``(D,)`` the frame's estimate: best particle or weighted mean (config ``estimate``)."""
+        if self.config.estimate == "mean":
+            return self.space.clamp(final.mean(self.wrap)[None])[0]
+        return final.best()
+
+    def _branches(self, cur, stage: BranchStage, estimated, score, generator):
+        outs = []
+        for branch in stage.branches:
+            b_cur, b_est = cur, estimated
+            for s in branch:
+                b_cur = self._anneal(b_cur, s, b_est, score, generator)
+                b_est = b_est | set(s.estimates)
+            outs.append(b_cur)
+        merged = ParticleSet.concat(outs)
+        return ParticleSet(merged.x, merged.errors, self.weight(merged.errors)), b_est
+
+    def _anneal(self, cur: ParticleSet, stage: AnnealStage, estimated, score, generator) -> ParticleSet:
+        cfg = self.config
+        idx = torch.tensor(stage.params)
+        sig = self.sigma[idx]
+        parts = self.render_sets(estimated | set(stage.params))
+        M, N = stage.layers, stage.particles
+        r = cfg.final_std_ratio
+        shrink = r ** (1.0 / (M - 1)) if M > 1 else 1.0
+        if cfg.adaptive:
+            shrink = r ** (1.0 / M)                                           # eq 4.42
+        d = len(stage.params)
+        for k in range(M):
+            n = N
+            cov = None
+            if k > 0 and (cfg.adaptive or cfg.diffusion != "constant"):
+                cov = weighted_covariance(cur.x[:, idx], cur.log_w)
+            if cfg.adaptive and k > 0:
+                z_lam = torch.linalg.eigvalsh(cov / (sig[:, None] * sig[None, :])).clamp(min=0)
+                spread = float(z_lam.sqrt().mean())                          # eq 4.45 / N
+                if spread < r:                                                # aspired resolution
+                    break
+                n = max(MIN_PARTICLES, int(round(0.5 * (shrink ** k + spread) * N)))   # 4.43-4.46
+            parents = cur.x[systematic_resample(cur.log_w, n, generator)]
+            if k == 0 or cfg.diffusion == "constant":
+                noise = torch.randn(n, d, generator=generator, dtype=torch.float64) * (sig * shrink ** k)
+            else:
+                # the set's (co)variance, shrunk once, plus a floor of (r sigma / 2)^2 so that a
+                # collapsed set keeps searching at the finest resolution
+                cov = cov * shrink ** 2 + torch.diag((0.5 * r * sig) ** 2)
+                if cfg.diffusion == "variance":
+                    noise = torch.randn(n, d, generator=generator, dtype=torch.float64) * cov.diagonal().sqrt()
+                else:
+                    noise = gaussian_noise(n, cov, generator)
+            x = parents.clone()
+            x[:, idx] += noise
+            if cfg.elitist:
+                x[0] = cur.best()       # the best pose so far is always re-evaluated undisturbed
+            x = self.space.clamp(x)
+            errors = score(x, parts)
+            cur = ParticleSet(x, errors, self.weight(errors))
+        return cur
+

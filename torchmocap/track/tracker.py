@@ -1,0 +1,176 @@
+"""The pose tracker: a particle filter over the reduced pose, one sampler step per frame.
+
+``Tracker(cameras, model, space, sampler)`` keeps the particle set between frames.
+:meth:`Tracker.track` takes one frame's foreground masks (and optional blocking layers) and
+returns a :class:`FrameResult`.  Every frame draws its random numbers from a generator seeded
+by ``(seed, frame)``, so a run resumed from a saved particle set continues exactly as an
+uninterrupted run would.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ..body.kinematics import BodyModel
+from ..body.kinematics_fast import FastKinematics
+from ..body.outer import OuterShape
+from ..body.pose import PoseSpace
+from ..cameras.camera import Camera
+from ..errors import InputError
+from ..render.silhouette import SilhouetteRenderer
+from .config import SamplerConfig
+from .particles import ParticleSet
+from .sampler import Sampler
+
+
+@dataclass
+class FrameResult:
+    """One tracked frame.
+
+    pose: ``(87,)`` full pose estimate; reduced: ``(D,)`` the same in the d.o.f. set.
+    evaluations: particle evaluations spent; seconds: wall time of the frame.
+    shape_error: e_s of the estimate (pixels, all cameras); foreground: COUNT(I_F) over cameras.
+    flags: e.g. ``"empty"`` (no foreground in any camera: the last pose is held),
+    ``"empty_camera"`` (some camera saw no foreground).
+    """
+
+    frame: int
+    pose: torch.Tensor
+    reduced: torch.Tensor
+    evaluations: int
+    seconds: float
+    shape_error: int
+    foreground: int
+    flags: list[str] = field(default_factory=list)
+
+    @property
+    def relative_error(self) -> float:
+        """e_s / COUNT(I_F): 0 is a perfect fit."""
+        return self.shape_error / max(self.foreground, 1)
+
+
+def frame_generator(seed: int, frame: int) -> torch.Generator:
+    """The random generator of one frame (independent of how the run was split up)."""
+    return torch.Generator().manual_seed(int(seed) * 1_000_003 + int(frame))
+
+
+class Tracker:
+    """Particle-filter pose tracking against silhouettes.
+
+    Args:
+        cameras: the calibrated cameras (their sizes must match the masks).
+        model: the tracking body (its inner lengths).
+        space: the d.o.f. set tracked; parameters outside it keep the template's values.
+        sampler: the sampling strategy (:func:`~.config.load_sampler`).
+        fps: frame rate (sets the motion model's sigma, eq 4.19).
+        template: ``(87,)`` full pose supplying the inactive parameters.
+        scale: outer-shape scale of the tracking body.
+        seed: random seed; backend: rasteriser backend.
+    """
+
+    def __init__(self, cameras: list[Camera], model: BodyModel, space: PoseSpace, sampler: SamplerConfig,
+                 fps: float, template: torch.Tensor, *, scale: float = 1.0, seed: int = 0,
+                 backend: str = "numba"):
+        self.model = model
+        self.space = space
+        self.template = template.detach().double().clone()
+        self.seed = int(seed)
+        ell = OuterShape(model.tables).primitives(model.lengths, scale)
+        self.renderer = SilhouetteRenderer(cameras, ell, backend=backend)
+        self.fk = FastKinematics(model, space, self.template)
+        self.sampler = Sampler(sampler, space, model.parents.tolist(), space.sigma(fps))
+        self.particles: ParticleSet | None = None
+        self.last: torch.Tensor | None = None
+
+    def start(self, x0: torch.Tensor) -> None:
+        """Begin from the reduced pose ``x0 (D,)`` or a set of hypotheses ``(K, D)``; raises
+        :class:`InputError` if a pose is outside the joint limits."""
+        x0 = x0.detach().double().reshape(-1, self.space.dim)
+        self.space.validate(x0, "initial pose")
+        self.particles = ParticleSet.uniform(x0.clone())
+        self.last = x0[0].clone()
+
+    def restore(self, particles: ParticleSet, last: torch.Tensor) -> None:
+        """Continue from a saved particle set (see :mod:`.run`)."""
+        self.particles = particles
+        self.last = last.double()
+
+    def score(self, x: torch.Tensor, obs, parts=None) -> torch.Tensor:
+        """``(N,)`` float64 shape errors of reduced poses ``x (N, D)``."""
+        return self.renderer.score_poses(x, self.fk, obs, parts).total.double()
+
+    def track(self, frame: int, foreground, blocking=None, refine: int = 1) -> FrameResult:
+        """Track one frame; ``refine`` > 1 runs the sampler that many times on it (used on the
+        first frame when starting from a rough pose)."""
+        if self.particles is None:
+            raise InputError("Tracker.start() must be called with an initial pose first")
+        t0 = time.perf_counter()
+        obs = self.renderer.observe(foreground, blocking)
+        n_fg = int(obs.n_foreground.sum())
+        flags = []
+        if (obs.n_foreground == 0).any():
+            flags.append("empty_camera")
+        evaluations = 0
+        if n_fg == 0:
+            flags = ["empty"]
+        else:
+            gen = frame_generator(self.seed, frame)
+
+            def score(x, parts):
+                nonlocal evaluations
+                evaluations += x.shape[0]
+                return self.score(x, obs, parts)
+
+            for _ in range(max(1, refine)):
+                self.particles = self.sampler.step(self.particles, score, gen)
+            self.last = self.sampler.estimate(self.particles)
+        reduced = self.last.clone()
+        err = int(self.score(reduced[None], obs)[0]) if n_fg else 0
+        pose = self.space.to_full(reduced[None], self.template)[0]
+        return FrameResult(frame, pose, reduced, evaluations, time.perf_counter() - t0, err, n_fg, flags)
+
+
+def standing_height(model: BodyModel) -> float:
+    """Pelvis height (m) of the null pose standing with its soles on the floor (z = 0)."""
+    kin = model(torch.zeros(1, model.full_dim, dtype=torch.float64))
+    return float(-torch.cat([kin.joints[0], kin.endpoints[0]])[:, 2].min())
+
+
+def locate_subject(cameras: list[Camera], foreground) -> np.ndarray:
+    """World point ``(3,)`` closest (least squares) to the rays through the centroids of the
+    foreground masks of all cameras that see any foreground (needs two)."""
+    A = np.zeros((3, 3))
+    b = np.zeros(3)
+    used = 0
+    for cam, fg in zip(cameras, foreground):
+        v, u = np.nonzero(np.asarray(fg))
+        if len(u) == 0:
+            continue
+        d = cam.R.T @ cam.pixel_rays(np.array([[u.mean(), v.mean()]]))[0]     # world direction
+        d = d / np.linalg.norm(d)
+        c = cam.centre
+        P = np.eye(3) - np.outer(d, d)
+        A += P
+        b += P @ c
+        used += 1
+    if used < 2:
+        raise InputError("a rough initial pose needs foreground in at least two cameras in the first frame")
+    return np.linalg.solve(A, b)
+
+
+def rough_initial_poses(model: BodyModel, space: PoseSpace, cameras: list[Camera], foreground,
+                        template: torch.Tensor, headings: int = 8) -> torch.Tensor:
+    """``(headings, D)`` reduced hypotheses: the template's joint angles standing upright at the
+    triangulated subject position, facing ``headings`` evenly spaced directions.  The tracker
+    refines them (the thesis reports convergence from 0.5 m pelvis offsets)."""
+    p = locate_subject(cameras, foreground)
+    full = template.detach().double().clone()[None].repeat(headings, 1)
+    full[:, 0] = float(p[0])
+    full[:, 1] = float(p[1])
+    full[:, 2] = standing_height(model)
+    full[:, 3] = torch.arange(headings, dtype=torch.float64) * (2 * torch.pi / headings) - torch.pi
+    full[:, 4:6] = 0.0
+    return space.clamp(space.from_full(space.clamp_full(full)))
