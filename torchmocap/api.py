@@ -224,3 +224,26 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
         motion = motion.restricted(dof_set)
     path = write_scene(out, motion, options, resume=resume, video=video, sheet=sheet, progress=progress)
     return path, len(motion.poses)
+
+
+def parse_frames(text: str | None) -> tuple[int, int | None]:
+    """``"START:STOP"`` (either may be empty) -> (start, stop or None)."""
+    if not text:
+        return 0, None
+    try:
+        a, _, b = text.partition(":")
+        start = int(a) if a else 0
+        stop = int(b) if b else None
+    except ValueError:
+        raise InputError(f"frame range must look like START:STOP, got {text!r}") from None
+    if start < 0 or (stop is not None and stop <= start):
+        raise InputError(f"frame range {text!r} is empty or negative")
+    return start, stop
+
+
+def track_dataset(dataset: str | Path, out: str | Path, *, frames: str | None = None, resume: bool = False,
+                  progress: bool = True, **options):
+    """Track a dataset (see ``torchmocap track --help``); returns a :class:`~.track.run.TrackSummary`."""
+    from .track.run import TrackOptions, track
+    start, stop = parse_frames(frames)
+    return track(dataset, out, TrackOptions(start=start, stop=stop, **options), resume=resume, progress=progress)

@@ -10,7 +10,7 @@ from .errors import TorchmocapError
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="torchmocap", description=(
         "Markerless multi-camera motion capture with the RAMSIS-style anthropometric body model "
-        "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, rig, mesh, scene."))
+        "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, rig, mesh, scene, track."))
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="pose the body through a built-in motion and write results",
@@ -113,6 +113,43 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--video", action="store_true", help="also write one mask video per camera")
     s.add_argument("--no-sheet", action="store_true", help="do not write contact_sheet.png")
     s.add_argument("--resume", action="store_true", help="keep the frames an interrupted run wrote")
+
+    t = sub.add_parser("track", help="track poses in a dataset (synthetic scene or mask folder)",
+                       description="Particle-filter pose tracking against multi-camera foreground "
+                       "masks (thesis ch. 4).  DATASET is a scene folder of `torchmocap scene` or a "
+                       "folder with cameras.toml and masks/<camera>/NNNNNN.png.  Writes poses "
+                       "(native .npz, BVH, TUM-kitchen CSV), per-frame statistics, joint errors "
+                       "against ground truth when the dataset has it, and optionally an overlay "
+                       "video.  Results are written frame by frame: after a crash or Ctrl-C, "
+                       "--resume continues from the last finished frame with the same result.")
+    t.add_argument("dataset", help="scene folder or mask folder")
+    t.add_argument("out", help="result folder")
+    t.add_argument("--preset", default="bihs",
+                   help="sampler preset of configs/tracking/samplers.yaml: sir, apf, apf_vsd, apf_csd, "
+                   "ps, ihs, bihs, bihs_adaptive, bihs_fast (default: %(default)s)")
+    t.add_argument("--presets-file", help="another presets YAML file (same format)")
+    t.add_argument("--dof-set", default="tracking", help="d.o.f. set to track (default: %(default)s)")
+    t.add_argument("--init", default="dataset",
+                   help="initial pose: 'dataset' (the scene's ground truth of the first frame), "
+                   "'default' (a rough upright pose at the triangulated subject position, refined on "
+                   "the first frame) or a native pose file (its first frame) (default: %(default)s)")
+    t.add_argument("--body", default="dataset",
+                   help="body shape: 'dataset' (the scene's tracking body), 'mean' or a native pose "
+                   "file whose lengths to use (default: %(default)s)")
+    t.add_argument("--scale", type=float, help="outer-shape scale (default: the dataset's, or 1)")
+    t.add_argument("--frames", default=None, help="frame range START:STOP (default: all)")
+    t.add_argument("--fps", type=float, help="frame rate of a mask folder (default 25; scenes know theirs)")
+    t.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    t.add_argument("--estimate", choices=["best", "mean"],
+                   help="per-frame estimate: best particle or weighted mean (default: the preset's)")
+    t.add_argument("--particles-scale", type=float, default=1.0,
+                   help="multiply every particle count of the preset (default: %(default)s)")
+    t.add_argument("--smooth", type=int, default=0,
+                   help="temporal smoothing window for the exported poses, frames (default: off)")
+    t.add_argument("--overlay", action="store_true", help="write overlay.mp4 (model over masks)")
+    t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
+    t.add_argument("--backend", choices=["numba", "torch"], default="numba",
+                   help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
     return p
 
 
@@ -160,6 +197,19 @@ def main(argv: list[str] | None = None) -> int:
                                      dynamic_objects=args.dynamic_objects, seed=args.seed,
                                      dof_set=args.dof_set, video=args.video, sheet=not args.no_sheet, resume=args.resume)
             print(f"wrote scene {path} ({n} frames)")
+        elif args.command == "track":
+            s = api.track_dataset(args.dataset, args.out, preset=args.preset, presets_file=args.presets_file,
+                                  dof_set=args.dof_set, init=args.init, body=args.body, scale=args.scale,
+                                  frames=args.frames, fps=args.fps, seed=args.seed, estimate=args.estimate,
+                                  particles_scale=args.particles_scale, smooth=args.smooth,
+                                  overlay=args.overlay, resume=args.resume, backend=args.backend)
+            print(f"tracked {s.frames} frames into {s.out}"
+                  + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
+                  + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "
+                  f"particle evaluations/frame, {s.flagged} flagged frames")
+            if s.errors:
+                from .evaluate.metrics import ErrorSummary
+                print("joint error vs ground truth: " + ErrorSummary(**s.errors).line())
         elif args.command == "mesh":
             api.export_mesh(args.poses, args.out, args.frame, args.scale)
             print(f"wrote {args.out}")

@@ -23,11 +23,13 @@
 #   adaptive: adaptive sample sets (eqs 4.42-4.46) for every annealing stage
 #   estimate: best | mean  (the best particle, or the weighted mean of the final set)
 
+# Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
+# couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.
 partitions:
-  torso: ["BEC.*", "LS.*", "US.*"]
-  pelvis_lower_torso: ["BEC.*", "LS.*"]
-  upper_torso: ["US.*"]
-  head: ["HS.*"]
+  torso: ["BEC.*", "LS.*", "US.*", "ULW.*", "OLW.*", "UBW.*", "OBW.*", "UHW.*", "BRK.*"]
+  pelvis_lower_torso: ["BEC.*", "LS.*", "ULW.*", "OLW.*"]
+  upper_torso: ["US.*", "UBW.*", "OBW.*", "UHW.*", "BRK.*"]
+  head: ["HS.*", "OHW.*", "KO.*", "SEH.*"]
   thigh_L: ["OSL.rn", "OSL.rb"]
   shank_L: ["OSL.rt", "USL.*", "FUL.*", "FBL.*"]
   thigh_R: ["OSR.rn", "OSR.rb"]

@@ -1,0 +1,100 @@
+"""Tracking experiments of thesis 4.6.1 on synthetic scenes from real CMU mocap.
+
+Scenes: a clip of a CMU session (default 13_29, 10 s from 20 s in) resampled to 25 Hz,
+retargeted to our body and restricted to the `tracking` d.o.f. set, seen by ground-level circle
+cameras at 384x288.  Experiments (each is one `torchmocap track` run, initialised from the
+ground truth of the first frame, seed 0):
+
+  samplers  SIR, APF, APF+CSD, PS, IHS, BIHS at about 10^4 particle evaluations per frame,
+            noise-free masks, 3 cameras (thesis Figs 4.17-4.20)
+  cameras   BIHS with 1..6 cameras (thesis 4.6.1.1, Fig 4.16)
+  realism   BIHS with segmentation noise (jitter 1 px, 2 holes, 1 blob, foot shadows) and a
+            5 % shape mismatch (inner lengths +-5 %, outer scale +5 %)
+
+Writes benchmarks/results/tracking/<experiment>/{summary.md, summary.json, errors.png} and
+every run's result folder.  Scenes are cached under benchmarks/results/tracking/scenes.
+
+Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism]
+           [--source ../shared/data/cmu/13_29.amc] [--start 20] [--duration 10]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from torchmocap import api
+from torchmocap.evaluate.plots import plot_errors
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = Path(__file__).resolve().parent / "results" / "tracking"
+SAMPLERS = ["sir", "apf", "apf_csd", "ps", "ihs", "bihs"]
+
+
+def scene(name: str, source: Path, start: float, duration: float, **kw) -> Path:
+    path = OUT / "scenes" / name
+    if not (path / "scene.json").exists() or not json.loads((path / "scene.json").read_text()).get("complete"):
+        api.make_scene(path, source=source, start=start, duration=duration, fps=25.0, dof_set="tracking",
+                       resume=True, **kw)
+    return path
+
+
+def run(scene_path: Path, out: Path, preset: str) -> dict:
+    s = api.track_dataset(scene_path, out, preset=preset, resume=True)
+    errs = np.loadtxt(out / "errors.csv", delimiter=",", skiprows=1)
+    return {"preset": preset, "frames": s.frames, "seconds_per_frame": s.seconds_per_frame,
+            "evaluations_per_frame": s.evaluations_per_frame, **s.errors, "_errors": errs}
+
+
+def report(name: str, rows: list[dict], label_key: str, title: str, fps: float) -> None:
+    d = OUT / name
+    d.mkdir(parents=True, exist_ok=True)
+    lines = [f"# {title}", "", f"| {label_key} | evals/frame | s/frame | mean (mm) | worst frame mean | "
+             "mean of per-frame max | largest | frames max <= 100 mm |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r[label_key]} | {r['evaluations_per_frame']:,.0f} | {r['seconds_per_frame']:.3f} | "
+                     f"{r['mean']:.1f} | {r['max_of_means']:.1f} | {r['mean_of_max']:.1f} | {r['max']:.1f} | "
+                     f"{100 * r['frac_max_le_100']:.1f} % |")
+    (d / "summary.md").write_text("\n".join(lines) + "\n")
+    (d / "summary.json").write_text(json.dumps([{k: v for k, v in r.items() if not k.startswith("_")}
+                                                for r in rows], indent=2))
+    runs = {str(r[label_key]): (r["_errors"][:, 1], r["_errors"][:, 2]) for r in rows}
+    plot_errors(d / "errors.png", runs, fps, title=title, log=True)
+    print("\n".join(lines), flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--experiments", nargs="+", default=["samplers", "cameras", "realism"],
+                    choices=["samplers", "cameras", "realism"])
+    ap.add_argument("--source", type=Path, default=ROOT.parent / "shared" / "data" / "cmu" / "13_29.amc")
+    ap.add_argument("--start", type=float, default=20.0, help="clip start (s)")
+    ap.add_argument("--duration", type=float, default=10.0, help="clip length (s)")
+    ap.add_argument("--presets", nargs="+", default=SAMPLERS, help="samplers to compare")
+    args = ap.parse_args()
+    if not args.source.exists():
+        sys.exit(f"{args.source} not found: this experiment needs the CMU data of ../shared/data/cmu")
+    tag = f"{args.source.stem}_{args.start:g}s_{args.duration:g}s"
+    fps = 25.0
+    if "samplers" in args.experiments:
+        sc = scene(f"{tag}_3cam", args.source, args.start, args.duration, cameras=3)
+        rows = [run(sc, OUT / "samplers" / p, p) for p in args.presets]
+        report("samplers", rows, "preset", f"Samplers, {tag}, 3 cameras, noise-free", fps)
+    if "cameras" in args.experiments:
+        rows = []
+        for n in range(1, 7):
+            sc = scene(f"{tag}_{n}cam", args.source, args.start, args.duration, cameras=n)
+            rows.append({**run(sc, OUT / "cameras" / f"{n}cam", "bihs"), "cameras": n})
+        report("cameras", rows, "cameras", f"BIHS with 1-6 cameras, {tag}, noise-free", fps)
+    if "realism" in args.experiments:
+        sc = scene(f"{tag}_3cam_noisy", args.source, args.start, args.duration, cameras=3, jitter=1.0,
+                   holes=2.0, blobs=1.0, shadows=True, length_error=5.0, scale_error=5.0)
+        rows = [{**run(sc, OUT / "realism" / "bihs", "bihs"), "scene": "noise + 5 % shape mismatch"}]
+        report("realism", rows, "scene", f"BIHS, {tag}, segmentation noise and 5 % shape mismatch", fps)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,239 @@
+"""Tracker: sampler presets, particle operations against obvious references, partial-render
+sets, tracking accuracy on the built-in scene, resume = uninterrupted, bad input."""
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from torchmocap.body import BodyModel, PoseSpace, load_dof_set
+from torchmocap.errors import FormatError, InputError
+from torchmocap.io.masks import open_dataset
+from torchmocap.io.scene import read_scene
+from torchmocap.sim.motion import Motion, builtin_motion
+from torchmocap.sim.scene import SceneOptions, write_scene
+from torchmocap.track.config import AnnealStage, BranchStage, available_presets, load_sampler
+from torchmocap.track.particles import ParticleSet, gaussian_noise, systematic_resample, weighted_covariance
+from torchmocap.track.run import TrackOptions, track
+from torchmocap.track.sampler import RenderSets
+from torchmocap.track.tracker import Tracker, locate_subject
+
+
+@pytest.fixture(scope="module")
+def model():
+    return BodyModel()
+
+
+@pytest.fixture(scope="module")
+def space(model):
+    return PoseSpace(model.tables, load_dof_set(model.tables, "tracking"))
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory, model):
+    """12 frames of the built-in motion restricted to the tracking set, 3 cameras, 192x144."""
+    root = tmp_path_factory.mktemp("scene") / "s"
+    motion = Motion(builtin_motion(model, 12), model.lengths, 25.0, "built-in").restricted("tracking")
+    write_scene(root, motion, SceneOptions(size=(192, 144)), sheet=False, progress=False)
+    return root
+
+
+@pytest.mark.parametrize("dof_set", ["tracking", "tracking_upright", "full"])
+def test_every_preset_resolves_and_covers_the_state(model, dof_set):
+    space = PoseSpace(model.tables, load_dof_set(model.tables, dof_set))
+    for name in available_presets():
+        cfg = load_sampler(name, space)
+        assert cfg.evaluations > 0
+        covered = set()
+        for s in cfg.stages:
+            if isinstance(s, AnnealStage):
+                covered |= set(s.estimates)
+            else:
+                assert len({frozenset(i for x in b for i in x.params) for b in s.branches}) == 1
+                covered |= {i for x in s.branches[0] for i in x.params}
+        assert covered == set(range(space.dim)), name
+
+
+def test_bihs_matches_the_thesis_setting(space):
+    cfg = load_sampler("bihs", space)
+    first = cfg.stages[0]
+    assert (first.layers, first.particles, len(first.params)) == (10, 800, space.dim)
+    assert [len(s.branches) for s in cfg.stages[1:]] == [5, 5]
+    assert 9_000 <= cfg.evaluations <= 12_000        # ~10^4 evaluations per frame
+    assert isinstance(cfg.stages[1], BranchStage)
+
+
+def test_bad_presets_name_file_and_field(tmp_path, space):
+    p = tmp_path / "s.yaml"
+    p.write_text("partitions: {a: ['BEC.*']}\npresets:\n  x:\n    stages:\n      - {params: [nope], layers: 2}\n")
+    with pytest.raises(FormatError, match=r"presets\.x\.stages\[0\]\.params.*unknown partition 'nope'"):
+        load_sampler("x", space, p)
+    p.write_text("partitions: {a: ['BEC.*']}\npresets:\n  x:\n    stages:\n      - {params: [a], layers: 2}\n")
+    with pytest.raises(FormatError, match="no stage estimates"):
+        load_sampler("x", space, p)
+    with pytest.raises(InputError, match="unknown sampler preset"):
+        load_sampler("nope", space)
+
+
+def test_systematic_resampling_follows_the_weights():
+    g = torch.Generator().manual_seed(1)
+    w = torch.tensor([0.5, 0.25, 0.125, 0.125], dtype=torch.float64)
+    idx = systematic_resample(w.log(), 800, g)
+    counts = torch.bincount(idx, minlength=4).double()
+    # systematic resampling is exact up to one particle per bin
+    assert torch.all((counts - 800 * w).abs() <= 1)
+
+
+def test_weighted_covariance_matches_numpy():
+    g = torch.Generator().manual_seed(2)
+    x = torch.randn(50, 4, generator=g, dtype=torch.float64)
+    w = torch.rand(50, generator=g, dtype=torch.float64)
+    ref = np.cov(x.numpy().T, aweights=w.numpy(), bias=True)
+    assert np.allclose(weighted_covariance(x, (w / w.sum()).log()).numpy(), ref)
+
+
+def test_gaussian_noise_has_the_requested_covariance():
+    g = torch.Generator().manual_seed(3)
+    A = torch.randn(3, 3, generator=g, dtype=torch.float64)
+    cov = A @ A.T
+    cov[2] = cov[:, 2] = 0.0            # singular, as a collapsed particle set can be
+    z = gaussian_noise(200_000, cov, g)
+    assert torch.allclose(z.T @ z / len(z), cov, atol=0.03 * float(cov.abs().max()))
+
+
+def test_render_sets_follow_the_estimated_parameters(model, space):
+    rs = RenderSets(space, model.parents.tolist())
+    names = model.tables.part_names
+    torso = frozenset(i for i, n in enumerate(space.names) if n.split(".")[0] in ("BEC", "LS", "US"))
+    parts = {names[p] for p in rs(torso)}
+    assert {"BEC", "ULW", "OBW"} <= parts
+    assert not parts & {"OSL", "USL", "OAL", "KO"}
+    thigh = frozenset(space.names.index(n) for n in ("OSL.rn", "OSL.rb"))
+    parts = {names[p] for p in rs(torso | thigh)}
+    assert "OSL" in parts and "USL" not in parts      # thigh drawn before its torsion is estimated
+    assert rs(frozenset(range(space.dim))) is None    # everything estimated: the whole body
+
+
+def test_mean_estimate_wraps_pelvis_rotation(space):
+    x = torch.zeros(2, space.dim, dtype=torch.float64)
+    k = space.names.index("BEC.rt")
+    x[0, k], x[1, k] = torch.pi - 0.1, -torch.pi + 0.1
+    s = ParticleSet(x, torch.tensor([0.0, 1.0], dtype=torch.float64), torch.tensor([0.5, 0.5]).log().double())
+    m = s.mean(space.is_pelvis_rotation)
+    assert abs(abs(float(m[k])) - torch.pi) < 1e-9          # not 0, the naive average
+
+
+def test_subject_is_located_from_the_masks(scene):
+    sc = read_scene(scene)
+    p = locate_subject(sc.cameras, sc.foreground(0))
+    pelvis = sc.joints[0, 0].numpy()
+    assert np.linalg.norm(p[:2] - pelvis[:2]) < 0.15
+
+
+def test_bihs_tracks_the_builtin_scene(scene, model, space):
+    """Noise-free masks, the rendering body, started from the ground truth: the estimate stays
+    on the body (a loose bound; the evaluation script measures the real accuracy)."""
+    sc = read_scene(scene)
+    tr = Tracker(sc.cameras, model, space, load_sampler("bihs_fast", space), sc.fps, sc.poses[0], seed=0)
+    tr.start(space.from_full(sc.poses[:1])[0])
+    errs = []
+    for t in range(len(sc)):
+        r = tr.track(t, sc.foreground(t))
+        assert r.evaluations > 1000
+        errs.append(float((model(r.pose[None]).translations[0] - sc.joints[t, :28]).norm(dim=-1).mean()))
+    assert errs[0] < 0.005                 # frame 0 from the ground truth keeps it (elitism)
+    assert np.mean(errs) < 0.04
+
+
+def test_resume_gives_the_uninterrupted_result(scene, tmp_path, monkeypatch):
+    opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=8)
+    full = track(scene, tmp_path / "full", opts, progress=False)
+    assert full.frames == 8
+    calls = {"n": 0}
+    original = Tracker.track
+
+    def crash(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 5:
+            raise KeyboardInterrupt
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(Tracker, "track", crash)
+    with pytest.raises(KeyboardInterrupt):
+        track(scene, tmp_path / "cut", opts, progress=False)
+    monkeypatch.setattr(Tracker, "track", original)
+    kept = (tmp_path / "cut" / "frames.jsonl").read_text().splitlines()
+    assert len(kept) == 4
+    assert json.loads((tmp_path / "cut" / "track.json").read_text())["complete"] is False
+    with open(tmp_path / "cut" / "frames.jsonl", "a") as f:
+        f.write('{"frame": 4, "pose": [0.1')            # a torn line from a crash mid-write
+    res = track(scene, tmp_path / "cut", opts, resume=True, progress=False)
+    assert res.resumed_from == 4 and res.frames == 8
+    a = np.load(tmp_path / "full" / "poses.npz")["poses"]
+    b = np.load(tmp_path / "cut" / "poses.npz")["poses"]
+    assert np.array_equal(a, b)
+    assert json.loads((tmp_path / "cut" / "track.json").read_text())["complete"] is True
+    for f in ("poses.bvh", "poses.csv", "stats.csv", "errors.csv", "errors.png", "summary.json"):
+        assert (tmp_path / "cut" / f).exists()
+
+
+def test_resume_refuses_other_settings(scene, tmp_path):
+    track(scene, tmp_path / "r", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=2), progress=False)
+    with pytest.raises(InputError, match="other settings"):
+        track(scene, tmp_path / "r", TrackOptions(preset="apf", stop=2), resume=True, progress=False)
+
+
+def test_empty_foreground_holds_the_last_pose(scene, tmp_path):
+    root = tmp_path / "s"
+    shutil.copytree(scene, root)
+    for cam in (root / "masks").iterdir():
+        from torchmocap.io.scene import write_mask
+        write_mask(cam / "000003.png", np.zeros((144, 192), bool))
+    res = track(root, tmp_path / "out", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=5),
+                progress=False)
+    rows = [json.loads(line) for line in (tmp_path / "out" / "frames.jsonl").read_text().splitlines()]
+    assert rows[3]["flags"] == ["empty"] and rows[3]["evaluations"] == 0
+    assert rows[3]["pose"] == rows[2]["pose"]
+    assert res.flagged == 1
+
+
+def test_initial_pose_outside_limits_is_refused(scene, tmp_path, model):
+    from torchmocap.io.poses import PoseSequence, save_pose_sequence
+    bad = torch.zeros(1, 87, dtype=torch.float64)
+    k = 3 + 3 * model.tables.part_index("USL") + 1          # knee flexion far outside its range
+    bad[0, k] = 3.0
+    save_pose_sequence(tmp_path / "bad.npz", PoseSequence(bad, model.lengths, 25.0))
+    with pytest.raises(InputError, match="USL.rn.*outside its limits"):
+        track(scene, tmp_path / "o", TrackOptions(init=str(tmp_path / "bad.npz"), stop=1), progress=False)
+
+
+def test_mask_folder_checks_cameras_and_frames(scene, tmp_path):
+    root = tmp_path / "m"
+    root.mkdir()
+    shutil.copy(scene / "cameras.toml", root)
+    shutil.copytree(scene / "masks", root / "masks")
+    ds = open_dataset(root, fps=25)
+    assert len(ds) == 12 and len(ds.cameras) == 3
+    names = sorted(p.name for p in (root / "masks").iterdir())
+    (root / "masks" / names[1] / "000005.png").unlink()
+    with pytest.raises(FormatError, match="first missing: 000005.png"):
+        open_dataset(root)
+    shutil.rmtree(root / "masks" / names[1])
+    with pytest.raises(FormatError, match="calibration has cameras"):
+        open_dataset(root)
+    with pytest.raises(InputError, match="needs a synthetic scene"):
+        shutil.copytree(scene / "masks" / names[1], root / "masks" / names[1])
+        track(root, tmp_path / "o", TrackOptions(stop=1), progress=False)
+
+
+def test_default_initialisation_converges_to_the_subject(scene, tmp_path):
+    """From a rough upright pose at the triangulated position (8 headings), the pelvis ends near
+    the truth after the refined first frame."""
+    res = track(scene, tmp_path / "o", TrackOptions(init="default", preset="bihs_fast", stop=2), progress=False)
+    assert res.errors["max_of_means"] < 250
+    poses = np.load(tmp_path / "o" / "poses.npz")["poses"]
+    sc = read_scene(scene)
+    assert np.linalg.norm(poses[1, :3] - sc.poses[1, :3].numpy()) < 0.15

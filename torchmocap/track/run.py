@@ -1,0 +1,280 @@
+"""The tracking job behind ``torchmocap track``: a dataset in, a result folder out.
+
+Result folder::
+
+    track.json        settings (dataset, preset, seed, d.o.f. set, body, frame range) and
+                      "complete"; written atomically
+    frames.jsonl      one JSON line per finished frame (pose, evaluations, time, shape error,
+                      flags), appended and flushed as each frame finishes
+    state.npz         the particle set after the last finished frame (atomic), for --resume
+    poses.npz         native pose sequence (also poses_smoothed.npz with --smooth)
+    poses.bvh, poses.csv   BVH and TUM-kitchen CSV (of the smoothed poses with --smooth)
+    stats.csv         per frame: evaluations, seconds, shape error, foreground, flags
+    errors.csv, errors.png, summary.json   joint errors against ground truth (scenes only)
+    overlay.mp4       with --overlay: the projected model over the masks, cameras tiled
+
+A crash or Ctrl-C keeps every finished frame; ``resume=True`` continues after the last one and
+gives the same poses as an uninterrupted run (each frame's random numbers depend only on the
+seed and the frame number, and the particle set is restored bit for bit).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from ..body.kinematics import BodyModel
+from ..body.pose import PoseSpace, load_dof_set
+from ..body.smoothing import smooth_poses
+from ..errors import FormatError, InputError
+from ..io.masks import open_dataset
+from ..io.poses import PoseSequence, export_bvh, export_kitchen_csv, load_pose_sequence, save_pose_sequence
+from ..io.scene import SceneData
+from .config import load_sampler
+from .particles import ParticleSet
+from .tracker import FrameResult, Tracker, rough_initial_poses
+
+INIT_CHOICES = ("dataset", "default")
+BODY_CHOICES = ("dataset", "mean")
+
+
+@dataclass(frozen=True)
+class TrackOptions:
+    """Settings of a tracking run (see ``torchmocap track --help``).
+
+    init: ``"dataset"`` (ground truth of frame ``start``; scenes only), ``"default"`` (a rough
+    upright pose at the triangulated subject position, refined on the first frame) or a native
+    pose file (its first frame).  body: ``"dataset"`` (the scene's tracking body), ``"mean"``
+    or a native pose file (its lengths).  smooth: window of the temporal smoothing (0 = off).
+    """
+
+    preset: str = "bihs"
+    dof_set: str = "tracking"
+    init: str = "dataset"
+    body: str = "dataset"
+    scale: float | None = None
+    seed: int = 0
+    start: int = 0
+    stop: int | None = None
+    estimate: str | None = None
+    particles_scale: float = 1.0
+    smooth: int = 0
+    overlay: bool = False
+    fps: float | None = None
+    backend: str = "numba"
+    presets_file: str | None = None
+
+    def to_json(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class TrackSummary:
+    out: Path
+    frames: int
+    resumed_from: int
+    seconds_per_frame: float
+    evaluations_per_frame: float
+    errors: dict | None
+    flagged: int
+
+
+def _atomic_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    tmp.replace(path)
+
+
+def _save_state(path: Path, frame: int, tracker: Tracker) -> None:
+    p = tracker.particles
+    tmp = path.with_name("state.tmp.npz")
+    np.savez(tmp, frame=frame, x=p.x.numpy(), errors=p.errors.numpy(), log_w=p.log_w.numpy(),
+             last=tracker.last.numpy())
+    tmp.replace(path)
+
+
+def _body(opts: TrackOptions, data) -> tuple[BodyModel, float]:
+    if opts.body == "dataset":
+        if not isinstance(data, SceneData):
+            raise InputError("--body dataset needs a synthetic scene; give --body mean or a pose file")
+        lengths, scale = data.tracking_lengths, data.tracking_scale
+    elif opts.body == "mean":
+        lengths, scale = None, 1.0
+    else:
+        lengths, scale = load_pose_sequence(opts.body).lengths, 1.0
+    return BodyModel(lengths=lengths), float(opts.scale if opts.scale is not None else scale)
+
+
+def _initial(opts: TrackOptions, data, model: BodyModel, space: PoseSpace) -> tuple[torch.Tensor, torch.Tensor, int]:
+    """(template (87,), hypotheses (K, D), refine steps for the first frame)."""
+    if opts.init == "dataset":
+        if not isinstance(data, SceneData):
+            raise InputError("--init dataset needs a synthetic scene with ground truth; give --init "
+                             "default or a pose file")
+        full = data.poses[opts.start].double()
+        return full, space.clamp(space.from_full(full[None])), 1
+    if opts.init == "default":
+        template = torch.zeros(model.full_dim, dtype=torch.float64)
+        return template, rough_initial_poses(model, space, data.cameras, data.foreground(opts.start), template), 3
+    seq = load_pose_sequence(opts.init)
+    full = seq.poses[0].double()
+    x = space.from_full(full[None])
+    try:
+        space.validate(x, f"initial pose ({opts.init}, frame 0)")
+    except InputError as e:
+        raise InputError(f"{e}; the tracker needs a pose inside the joint limits") from None
+    return full, x, 1
+
+
+def _read_frames(path: Path) -> list[dict]:
+    """Finished frames of frames.jsonl (a torn last line from a crash is dropped)."""
+    rows = []
+    if not path.exists():
+        return rows
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return rows
+
+
+def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOptions(), *,
+          resume: bool = False, progress: bool = True) -> TrackSummary:
+    """Track a dataset (scene or mask folder) into the result folder ``out``."""
+    data = open_dataset(dataset, opts.fps)
+    out = Path(out)
+    model, scale = _body(opts, data)
+    space = PoseSpace(model.tables, load_dof_set(model.tables, opts.dof_set))
+    sampler = load_sampler(opts.preset, space, opts.presets_file)
+    if opts.particles_scale != 1.0:
+        sampler = sampler.scaled(opts.particles_scale)
+    if opts.estimate is not None:
+        from dataclasses import replace
+        sampler = replace(sampler, estimate=opts.estimate)
+    stop = len(data) if opts.stop is None else min(opts.stop, len(data))
+    if not 0 <= opts.start < stop:
+        raise InputError(f"frame range {opts.start}..{stop - 1} is empty (the dataset has {len(data)} frames)")
+    template, x0, refine = _initial(opts, data, model, space)
+    tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
+                      backend=opts.backend)
+    tracker.start(x0)
+    meta = {"format": "torchmocap-track", "version": 1, "dataset": str(Path(dataset).resolve()),
+            "options": opts.to_json(), "sampler": sampler.summary(), "fps": data.fps,
+            "frames": [opts.start, stop], "lengths": model.lengths.tolist(), "scale": scale,
+            "template": template.tolist(), "dof_names": list(space.names), "complete": False}
+    frames_path, state_path = out / "frames.jsonl", out / "state.npz"
+    rows: list[dict] = []
+    if resume and (out / "track.json").exists():
+        old = json.loads((out / "track.json").read_text())
+        if old.get("options") != meta["options"] or old.get("dataset") != meta["dataset"]:
+            raise InputError(f"{out} holds a run with other settings; resume needs the same dataset and options")
+        rows = _read_frames(frames_path)
+        if rows:
+            st = np.load(state_path)
+            if int(st["frame"]) != rows[-1]["frame"]:
+                raise FormatError(state_path, f"particle state is of frame {int(st['frame'])}, the last "
+                                  f"finished frame is {rows[-1]['frame']}; cannot resume")
+            tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
+                            torch.from_numpy(st["last"]))
+    out.mkdir(parents=True, exist_ok=True)
+    _atomic_json(out / "track.json", meta)
+    resumed_from = len(rows)
+    first = opts.start + len(rows)
+    with open(frames_path, "w") as f:
+        f.write("".join(json.dumps(r) + "\n" for r in rows))    # drops a torn last line
+        f.flush()
+        blocking = data.blocking()
+        bar = tqdm(range(first, stop), desc="tracking", unit="frame", disable=not progress,
+                   initial=len(rows), total=stop - opts.start)
+        try:
+            for t in bar:
+                r = tracker.track(t, data.foreground(t), blocking, refine if t == opts.start else 1)
+                row = _row(r)
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                _save_state(state_path, t, tracker)
+                rows.append(row)
+                bar.set_postfix(err=f"{r.relative_error:.3f}", ms=f"{1000 * r.seconds:.0f}")
+        except KeyboardInterrupt:
+            bar.close()
+            print(f"interrupted after frame {opts.start + len(rows) - 1}; {len(rows)} frames kept in {out}; "
+                  "run again with --resume to continue")
+            _export(out, rows, model, data, opts, meta, complete=False)
+            raise
+        bar.close()
+    summary = _export(out, rows, model, data, opts, meta, complete=True)
+    summary.resumed_from = resumed_from
+    return summary
+
+
+def _row(r: FrameResult) -> dict:
+    return {"frame": r.frame, "pose": r.pose.tolist(), "reduced": r.reduced.tolist(),
+            "evaluations": r.evaluations, "seconds": round(r.seconds, 6), "shape_error": r.shape_error,
+            "foreground": r.foreground, "flags": r.flags}
+
+
+def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOptions, meta: dict,
+            complete: bool) -> TrackSummary:
+    """Write the pose files, statistics, errors and overlay of the finished frames."""
+    if not rows:
+        return TrackSummary(out, 0, 0, float("nan"), float("nan"), None, 0)
+    poses = torch.tensor([r["pose"] for r in rows], dtype=torch.float64)
+    fps = data.fps
+    save_pose_sequence(out / "poses.npz", PoseSequence(poses, model.lengths, fps))
+    final = poses
+    if opts.smooth and len(poses) > 1:
+        final = smooth_poses(model, poses, opts.smooth)
+        save_pose_sequence(out / "poses_smoothed.npz", PoseSequence(final, model.lengths, fps))
+    export_bvh(out / "poses.bvh", model, final, fps)
+    export_kitchen_csv(out / "poses.csv", model, final, fps)
+    with open(out / "stats.csv", "w") as f:
+        f.write("frame,evaluations,seconds,shape_error,foreground,relative_error,flags\n")
+        for r in rows:
+            f.write(f"{r['frame']},{r['evaluations']},{r['seconds']:.6f},{r['shape_error']},{r['foreground']},"
+                    f"{r['shape_error'] / max(r['foreground'], 1):.5f},{' '.join(r['flags'])}\n")
+    secs = np.array([r["seconds"] for r in rows])
+    evals = np.array([r["evaluations"] for r in rows])
+    summary = TrackSummary(out, len(rows), 0, float(np.median(secs[1:] if len(secs) > 1 else secs)),
+                           float(evals.mean()), None, sum(1 for r in rows if r["flags"]))
+    if isinstance(data, SceneData):
+        from ..evaluate.metrics import joint_errors, summarise
+        from ..evaluate.plots import plot_errors
+        frames = [r["frame"] for r in rows]
+        err = joint_errors(model, final, data.joints[frames])
+        np.savetxt(out / "errors.csv", np.c_[frames, err.mean(1).numpy(), err.max(1).values.numpy()],
+                   delimiter=",", header="frame,mean_mm,max_mm", comments="", fmt=["%d", "%.2f", "%.2f"])
+        s = summarise(err)
+        summary.errors = s.as_dict()
+        plot_errors(out / "errors.png", {opts.preset: (err.mean(1).numpy(), err.max(1).values.numpy())},
+                    fps=fps, first=frames[0], title=f"{opts.preset}: joint errors against ground truth")
+    if opts.overlay:
+        _overlay(out / "overlay.mp4", rows, model, data, meta)
+    _atomic_json(out / "summary.json", {"frames": len(rows), "seconds_per_frame_median": summary.seconds_per_frame,
+                                        "evaluations_per_frame": summary.evaluations_per_frame,
+                                        "flagged_frames": summary.flagged, "joint_errors_mm": summary.errors})
+    _atomic_json(out / "track.json", {**meta, "complete": complete and len(rows) == meta["frames"][1] - meta["frames"][0]})
+    return summary
+
+
+def _overlay(path: Path, rows: list[dict], model: BodyModel, data, meta: dict) -> None:
+    from ..body.outer import OuterShape
+    from ..render.overlay import OverlayVideo, overlay_tile
+    from ..render.silhouette import SilhouetteRenderer
+    renderer = SilhouetteRenderer(data.cameras, OuterShape(model.tables).primitives(model.lengths, meta["scale"]))
+    video = OverlayVideo(path, data.fps)
+    names = [c.name for c in data.cameras]
+    try:
+        for r in tqdm(rows, desc="overlay", unit="frame", leave=False):
+            kin = model(torch.tensor([r["pose"]], dtype=torch.float64))
+            masks = renderer.render(kin)[0].numpy()
+            fg = data.foreground(r["frame"])
+            md = [masks[c, :m.shape[0], :m.shape[1]] for c, m in enumerate(fg)]
+            cap = f"frame {r['frame']}  e_s/|F| {r['shape_error'] / max(r['foreground'], 1):.3f}"
+            video.write(overlay_tile(fg, md, names, cap))
+    finally:
+        video.close()
