@@ -17,8 +17,10 @@ def test_demo_writes_everything(tmp_path, capsys):
     seq = load_pose_sequence(tmp_path / "demo_poses.npz")
     assert seq.poses.shape == (20, 87)
     assert read_bvh(tmp_path / "demo.bvh").n_frames == 20
-    for f in ("poses.csv", "demo_body.glb", "demo_views.png"):
+    for f in ("poses.csv", "demo_body.glb", "demo_views.png", "track/overlay.mp4", "track/poses.bvh",
+              "track/errors.png"):
         assert (tmp_path / f).stat().st_size > 1000
+    assert "joint error vs ground truth: mean" in text
 
 
 def test_convert_mesh_rig_calib(tmp_path):
@@ -42,7 +44,7 @@ def test_cli_errors_are_clear(tmp_path, capsys):
     assert main(["convert", str(tmp_path / "missing.npz"), str(tmp_path / "m.txt")]) == 2
 
 
-@pytest.mark.parametrize("cmd", ["demo", "info", "retarget", "convert", "calib", "rig", "mesh"])
+@pytest.mark.parametrize("cmd", ["demo", "info", "retarget", "convert", "calib", "rig", "mesh", "scene", "track"])
 def test_help_for_every_command(cmd):
     r = subprocess.run([sys.executable, "-m", "torchmocap.cli", cmd, "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "usage" in r.stdout

@@ -35,7 +35,8 @@ def info() -> str:
 def demo(out: str | Path = "demo_output", frames: int = 75, fps: float = 25.0,
          n_cameras: int = 3, progress: bool = True) -> dict:
     """Pose the mean body through the built-in motion; write a pose file, BVH, TUM-kitchen CSV,
-    a GLB mesh of the middle frame and a contact sheet of the body seen by a virtual rig.
+    a GLB mesh of the middle frame and a contact sheet of the body seen by a virtual rig; render
+    the motion as a synthetic scene and track it with BIHS (overlay video, BVH, error plot).
     Returns figures (FK throughput, stature) and the written paths."""
     import matplotlib
     matplotlib.use("Agg")
@@ -88,8 +89,13 @@ def demo(out: str | Path = "demo_output", frames: int = 75, fps: float = 25.0,
     verts = body_mesh(kin, ell, index=0).vertices
     scene = _demo_scene(out / "scene", poses, model, fps, n_cameras, progress)
     paths["scene"] = out / "scene"
+    tracked = track_dataset(out / "scene", out / "track", preset="bihs", overlay=True, progress=progress)
+    paths["tracked poses"] = out / "track" / "poses.npz"
+    paths["tracked BVH"] = out / "track" / "poses.bvh"
+    paths["overlay video"] = out / "track" / "overlay.mp4"
+    paths["error plot"] = out / "track" / "errors.png"
     return {"paths": paths, "fk_poses_per_s": rate, "height_m": float(np.ptp(verts[:, 2])),
-            "frames": frames, **scene}
+            "frames": frames, "tracked": tracked, **scene}
 
 
 def _demo_scene(root: Path, poses: torch.Tensor, model: BodyModel, fps: float, n_cameras: int,
@@ -100,7 +106,7 @@ def _demo_scene(root: Path, poses: torch.Tensor, model: BodyModel, fps: float, n
     from .render.silhouette import SilhouetteRenderer
     from .sim.motion import Motion
     from .sim.scene import SceneOptions, write_scene
-    motion = Motion(poses, model.lengths, fps, f"built-in motion, {len(poses)} frames")
+    motion = Motion(poses, model.lengths, fps, f"built-in motion, {len(poses)} frames").restricted("tracking")
     scene = read_scene(write_scene(root, motion, SceneOptions(cameras=n_cameras), progress=progress))
     ell = OuterShape(model.tables).primitives(model.lengths)
     renderer = SilhouetteRenderer(scene.cameras, ell)

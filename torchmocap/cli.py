@@ -18,8 +18,9 @@ def _parser() -> argparse.ArgumentParser:
                        "short motion, writes pose file, BVH, TUM-kitchen CSV, a GLB mesh, a "
                        "contact sheet of the body seen from a virtual 3-camera rig and a synthetic "
                        "scene (foreground masks + ground truth), checks that the ground truth "
-                       "scores zero shape error, and prints the forward-kinematics and "
-                       "particle-scoring throughput.")
+                       "scores zero shape error, tracks the scene with BIHS (overlay video, BVH, "
+                       "error plot) and prints forward-kinematics and particle-scoring throughput, "
+                       "tracking speed and joint errors.")
     d.add_argument("--out", default="demo_output", help="output folder (default: %(default)s)")
     d.add_argument("--frames", type=int, default=75, help="frames of the built-in motion (default: %(default)s)")
     d.add_argument("--fps", type=float, default=25.0, help="frame rate (default: %(default)s)")
@@ -167,8 +168,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"particle scoring (FK + projection + XOR, 384x288, {args.cameras} cameras): "
                   f"{r['score_evals_per_s']:,.0f} evaluations/s; median error of 10^4 perturbed "
                   f"particles {r['particle_error_median']:,.0f} px")
+            s = r["tracked"]
+            from .evaluate.metrics import ErrorSummary
+            print(f"tracking (BIHS, {s.evaluations_per_frame:,.0f} particle evaluations/frame): "
+                  f"{s.seconds_per_frame:.3f} s/frame (median); joint error vs ground truth: "
+                  + ErrorSummary(**s.errors).line())
             for k, v in r["paths"].items():
-                print(f"wrote {k:6s} {v}")
+                print(f"wrote {k:13s} {v}")
         elif args.command == "info":
             print(api.info())
         elif args.command == "retarget":

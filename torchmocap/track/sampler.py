@@ -127,9 +127,10 @@ class Sampler:
             if k == 0 or cfg.diffusion == "constant":
                 noise = torch.randn(n, d, generator=generator, dtype=torch.float64) * (sig * shrink ** k)
             else:
-                # the set's (co)variance, shrunk once, plus a floor of (r sigma / 2)^2 so that a
-                # collapsed set keeps searching at the finest resolution
-                cov = cov * shrink ** 2 + torch.diag((0.5 * r * sig) ** 2)
+                # Alg 4.4 line 6 with Sigma replaced by the set's (co)variance: alpha_m Sigma_{t,m+1}
+                # on the same schedule as the constant diffusion, plus a floor of (r sigma / 2)^2 so
+                # that a collapsed set keeps searching at the finest resolution
+                cov = cov * shrink ** (2 * k) + torch.diag((0.5 * r * sig) ** 2)
                 if cfg.diffusion == "variance":
                     noise = torch.randn(n, d, generator=generator, dtype=torch.float64) * cov.diagonal().sqrt()
                 else:
