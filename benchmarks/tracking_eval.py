@@ -5,7 +5,8 @@ retargeted to our body and restricted to the `tracking` d.o.f. set, seen by grou
 cameras at 384x288.  Experiments (each is one `torchmocap track` run, initialised from the
 ground truth of the first frame, seed 0):
 
-  samplers  SIR, APF, APF+CSD, PS, IHS, BIHS at about 10^4 particle evaluations per frame,
+  samplers  SIR, APF, APF+CSD, PS, IHS, BIHS (as in the thesis, and our default) at about
+            10^4 particle evaluations per frame,
             noise-free masks, 3 cameras (thesis Figs 4.17-4.20)
   cameras   BIHS with 1..6 cameras (thesis 4.6.1.1, Fig 4.16)
   realism   BIHS with segmentation noise (jitter 1 px, 2 holes, 1 blob, foot shadows) and a
@@ -31,7 +32,7 @@ from torchmocap.evaluate.plots import plot_errors
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).resolve().parent / "results" / "tracking"
-SAMPLERS = ["sir", "apf", "apf_csd", "ps", "ihs", "bihs"]
+SAMPLERS = ["sir", "apf", "apf_csd", "ps", "ihs", "bihs_thesis", "bihs"]
 
 
 def scene(name: str, source: Path, start: float, duration: float, **kw) -> Path:

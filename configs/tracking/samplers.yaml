@@ -9,7 +9,9 @@
 #     (Alg 4.4) over the parameters `params` ("all" = the whole state).  `estimates` (default:
 #     `params`) are the parameters counted as estimated afterwards: later stages render only the
 #     body parts whose pose those parameters fix (partial renders, thesis 4.4.2).
-#     layers/particles may be "auto": eqs 4.40-4.41, M = floor(2 sqrt(d)), N = 20 d / bf (>= 20).
+#     layers/particles may be "auto": eqs 4.40-4.41, M = floor(2 sqrt(d)), N = 20 d / bf (>= 20),
+#     or "auto x F" for F times that.  `std` (default 1): the first layer's diffusion std in
+#     units of the motion model's sigma.
 #   - a `sequence` stage: {sequence: [p1, p2, ...], layers, particles} runs one annealing stage
 #     per partition in turn (PS with layers = 1, IHS with more).
 #   - a `branches` stage: {branches: [[...], [...]], layers, particles}: parallel partitioning
@@ -83,10 +85,14 @@ presets:
 
   bihs:
     description: branched iterative hierarchical sampling (4.5.2, Fig 4.14) at the thesis's
-      setting - an APF over the full state (10 layers x 800 particles) that estimates the torso,
-      then 5 partitioning schemes for the legs and 5 for arms and head (eqs 4.40-4.41 per partition)
+      setting (10 layers x 800 particles, then 5 partitioning schemes for the legs and 5 for
+      arms and head, eqs 4.40-4.41 per partition).  Two measured departures from the thesis -
+      the first APF leaves out shanks and forearms (29 of 41 d.o.f.) and beta = 12 - each
+      lowered the mean joint error on CMU scenes (see the README)
+    beta: 12
     stages:
-      - {params: all, estimates: [torso], layers: 10, particles: 800}
+      - &first {params: [torso, thigh_L, thigh_R, upper_arm_L, upper_arm_R, head], estimates: [torso],
+                layers: 10, particles: 800}
       - &legs
         branches:
           - [thigh_L, shank_L, thigh_R, shank_R]
@@ -106,19 +112,29 @@ presets:
         layers: auto
         particles: auto
 
-  bihs_adaptive:
-    description: BIHS with adaptive sample sets (4.5.3, eqs 4.42-4.46) and covariance-scaled
-      diffusion
-    adaptive: true
-    diffusion: covariance
+  bihs_thesis:
+    description: BIHS exactly as Fig 4.14 - the first APF over the full state, beta = 8
     stages:
       - {params: all, estimates: [torso], layers: 10, particles: 800}
       - *legs
       - *arms
 
+  bihs_adaptive:
+    description: BIHS with adaptive sample sets (4.5.3, eqs 4.42-4.46) and covariance-scaled
+      diffusion
+    adaptive: true
+    diffusion: covariance
+    beta: 12
+    stages:
+      - *first
+      - *legs
+      - *arms
+
   bihs_fast:
     description: BIHS with about a third of the particle evaluations (10 layers x 200 particles)
+    beta: 12
     stages:
-      - {params: all, estimates: [torso], layers: 10, particles: 200}
+      - {params: [torso, thigh_L, thigh_R, upper_arm_L, upper_arm_R, head], estimates: [torso],
+         layers: 10, particles: 200}
       - *legs
       - *arms

@@ -166,11 +166,14 @@ class PoseSpace(torch.nn.Module):
         return num / den
 
     def clamp(self, x: torch.Tensor) -> torch.Tensor:
-        """Clamp ``(N, D)`` to the joint limits; pelvis rotations are wrapped into [-pi, pi)."""
+        """Clamp ``(N, D)`` to the joint limits; pelvis rotations are wrapped into [-pi, pi).
+        (Few tensor ops: samplers call this once per annealing layer.)"""
         lo, hi = self.lower.to(x), self.upper.to(x)
-        wrapped = torch.remainder(x + torch.pi, 2 * torch.pi) - torch.pi
-        x = torch.where(self.is_pelvis_rotation, wrapped, x)
-        return torch.maximum(torch.minimum(x, hi), lo)
+        wrap = torch.nonzero(self.is_pelvis_rotation)[:, 0]
+        if len(wrap):
+            x = x.clone()
+            x[:, wrap] = torch.remainder(x[:, wrap] + torch.pi, 2 * torch.pi) - torch.pi
+        return torch.clamp(x, lo, hi)
 
     def clamp_full(self, full: torch.Tensor) -> torch.Tensor:
         """Clamp a ``(N, 87)`` full pose to the joint limits (pelvis rotation wrapped)."""

@@ -23,13 +23,15 @@ MIN_PARTICLES = 20
 
 @dataclass(frozen=True)
 class AnnealStage:
-    """An APF over ``params`` (reduced indices); afterwards ``estimates`` count as estimated."""
+    """An APF over ``params`` (reduced indices); afterwards ``estimates`` count as estimated.
+    ``std``: the first layer's diffusion std in units of the motion model's sigma."""
 
     label: str
     params: tuple[int, ...]
     estimates: tuple[int, ...]
     layers: int
     particles: int
+    std: float = 1.0
 
     @property
     def evaluations(self) -> int:
@@ -136,13 +138,22 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
         return tuple(sorted(out))
 
     def count(value, d, bf, field, kind) -> int:
-        if value == "auto":
-            return max(1, math.floor(2 * math.sqrt(d))) if kind == "layers" else \
-                max(MIN_PARTICLES, math.ceil(20 * d / bf))
+        """An integer, "auto" (eqs 4.40-4.41) or "auto x F" (F times the auto value)."""
+        text = str(value).replace(" ", "")
+        if text.startswith("auto"):
+            try:
+                factor = float(text[5:]) if text.startswith("autox") else 1.0 if text == "auto" else None
+            except ValueError:
+                factor = None
+            if factor is None or factor <= 0:
+                fail(f"{kind} must be a positive integer, 'auto' or 'auto x F', got {value!r}", field)
+            if kind == "layers":
+                return max(1, math.floor(factor * 2 * math.sqrt(d)))
+            return max(MIN_PARTICLES, math.ceil(factor * 20 * d / bf))
         try:
             v = int(value)
         except (TypeError, ValueError):
-            fail(f"{kind} must be a positive integer or 'auto', got {value!r}", field)
+            fail(f"{kind} must be a positive integer, 'auto' or 'auto x F', got {value!r}", field)
         if v < 1:
             fail(f"{kind} must be positive, got {v}", field)
         return v if kind == "layers" else max(MIN_PARTICLES, math.ceil(v / bf))
@@ -150,8 +161,11 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
     def stage(label, params, estimates, spec, bf, field) -> AnnealStage | None:
         if not params:
             return None
+        std = spec.get("std", 1.0)
+        if not isinstance(std, (int, float)) or not std > 0:
+            fail(f"std must be a positive number, got {std!r}", field)
         return AnnealStage(label, params, estimates, count(spec.get("layers", 1), len(params), bf, field, "layers"),
-                           count(spec.get("particles", 100), len(params), bf, field, "particles"))
+                           count(spec.get("particles", 100), len(params), bf, field, "particles"), float(std))
 
     def sequence(items, spec, bf, field) -> tuple[AnnealStage, ...]:
         out = []

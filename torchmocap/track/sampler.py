@@ -104,7 +104,7 @@ class Sampler:
     def _anneal(self, cur: ParticleSet, stage: AnnealStage, estimated, score, generator) -> ParticleSet:
         cfg = self.config
         idx = torch.tensor(stage.params)
-        sig = self.sigma[idx]
+        sig = self.sigma[idx] * stage.std
         parts = self.render_sets(estimated | set(stage.params))
         M, N = stage.layers, stage.particles
         r = cfg.final_std_ratio
