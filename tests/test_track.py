@@ -57,10 +57,17 @@ def test_every_preset_resolves_and_covers_the_state(model, dof_set):
         assert covered == set(range(space.dim)), name
 
 
-def test_bihs_matches_the_thesis_setting(space):
-    cfg = load_sampler("bihs", space)
+@pytest.mark.parametrize("name", ["bihs", "bihs_thesis"])
+def test_bihs_matches_the_thesis_setting(space, name):
+    cfg = load_sampler(name, space)
     first = cfg.stages[0]
-    assert (first.layers, first.particles, len(first.params)) == (10, 800, space.dim)
+    assert (first.layers, first.particles) == (10, 800)
+    names = {space.names[i].split(".")[0] for i in first.params}
+    if name == "bihs_thesis":
+        assert len(first.params) == space.dim
+    else:        # ours: no shanks or forearms in the first APF
+        assert not names & {"USL", "USR", "UAL", "UAR"} and {"OSL", "OAL", "HS", "BEC"} <= names
+    assert {space.names[i].split(".")[0] for i in first.estimates} == {"BEC", "LS", "US"}
     assert [len(s.branches) for s in cfg.stages[1:]] == [5, 5]
     assert 9_000 <= cfg.evaluations <= 12_000        # ~10^4 evaluations per frame
     assert isinstance(cfg.stages[1], BranchStage)
@@ -76,6 +83,18 @@ def test_bad_presets_name_file_and_field(tmp_path, space):
         load_sampler("x", space, p)
     with pytest.raises(InputError, match="unknown sampler preset"):
         load_sampler("nope", space)
+
+
+def test_auto_counts_and_stage_std(tmp_path, space):
+    p = tmp_path / "s.yaml"
+    p.write_text("partitions: {a: ['BEC.*'], b: ['*']}\npresets:\n  x:\n    stages:\n"
+                 "      - {params: [a], layers: auto, particles: auto x2, std: 0.5}\n"
+                 "      - {params: [b], layers: 3, particles: 50}\n")
+    first = load_sampler("x", space, p).stages[0]
+    assert (first.layers, first.particles, first.std) == (4, 240, 0.5)     # d = 6: floor(2 sqrt 6), 2 x 20 x 6
+    p.write_text("partitions: {b: ['*']}\npresets:\n  x:\n    stages:\n      - {params: [b], particles: autox}\n")
+    with pytest.raises(FormatError, match="particles must be"):
+        load_sampler("x", space, p)
 
 
 def test_systematic_resampling_follows_the_weights():
@@ -237,3 +256,26 @@ def test_default_initialisation_converges_to_the_subject(scene, tmp_path):
     poses = np.load(tmp_path / "o" / "poses.npz")["poses"]
     sc = read_scene(scene)
     assert np.linalg.norm(poses[1, :3] - sc.poses[1, :3].numpy()) < 0.15
+
+
+def test_error_summary_counts_runs_of_lost_frames():
+    from torchmocap.evaluate.metrics import summarise
+    e = np.full((10, 3), 10.0)
+    e[2:5, 1] = 150.0          # 3 bad frames
+    e[7, 0] = 120.0            # 1 bad frame
+    s = summarise(e)
+    assert s.frac_max_le_100 == 0.6 and s.longest_run_over_100 == 3 and s.last_frame_max == 10.0
+    assert abs(s.mean - e.mean()) < 1e-12 and s.max == 150.0
+
+
+def test_converges_from_a_half_metre_pelvis_offset(scene, model, space):
+    """The thesis reports convergence from 0.5 m pelvis offsets; so does ours (3 refinements
+    of the first frame)."""
+    sc = read_scene(scene)
+    tr = Tracker(sc.cameras, model, space, load_sampler("bihs", space), sc.fps, sc.poses[0], seed=0)
+    x0 = space.from_full(sc.poses[:1])[0].clone()
+    x0[space.names.index("BEC.tx")] += 0.35
+    x0[space.names.index("BEC.ty")] += 0.35                     # 0.49 m away
+    tr.start(x0)
+    r = tr.track(0, sc.foreground(0), refine=3)
+    assert float((r.pose[:3] - sc.poses[0, :3]).norm()) < 0.05

@@ -86,10 +86,9 @@ presets:
   bihs:
     description: branched iterative hierarchical sampling (4.5.2, Fig 4.14) at the thesis's
       setting (10 layers x 800 particles, then 5 partitioning schemes for the legs and 5 for
-      arms and head, eqs 4.40-4.41 per partition).  Two measured departures from the thesis -
-      the first APF leaves out shanks and forearms (29 of 41 d.o.f.) and beta = 12 - each
-      lowered the mean joint error on CMU scenes (see the README)
-    beta: 12
+      arms and head, eqs 4.40-4.41 per partition), with one measured departure from the
+      thesis - the first APF leaves out shanks and forearms (27 of 41 d.o.f.), which lowered
+      the mean joint error on CMU scenes (see the README)
     stages:
       - &first {params: [torso, thigh_L, thigh_R, upper_arm_L, upper_arm_R, head], estimates: [torso],
                 layers: 10, particles: 800}
@@ -113,7 +112,7 @@ presets:
         particles: auto
 
   bihs_thesis:
-    description: BIHS exactly as Fig 4.14 - the first APF over the full state, beta = 8
+    description: BIHS exactly as Fig 4.14 - the first APF over the full state
     stages:
       - {params: all, estimates: [torso], layers: 10, particles: 800}
       - *legs
@@ -124,7 +123,6 @@ presets:
       diffusion
     adaptive: true
     diffusion: covariance
-    beta: 12
     stages:
       - *first
       - *legs
@@ -132,7 +130,6 @@ presets:
 
   bihs_fast:
     description: BIHS with about a third of the particle evaluations (10 layers x 200 particles)
-    beta: 12
     stages:
       - {params: [torso, thigh_L, thigh_R, upper_arm_L, upper_arm_R, head], estimates: [torso],
          layers: 10, particles: 200}

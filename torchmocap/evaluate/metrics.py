@@ -39,6 +39,8 @@ class ErrorSummary:
     mean_of_max: float
     max: float             # the largest single joint error of the sequence
     frac_max_le_100: float  # share of frames whose maximum joint error is <= 100 mm
+    longest_run_over_100: int = 0   # most consecutive frames with a joint > 100 mm off
+    last_frame_max: float = 0.0     # > 100 mm: a limb was lost and not recovered by the end
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -46,12 +48,19 @@ class ErrorSummary:
     def line(self) -> str:
         return (f"mean {self.mean:.1f} mm (median {self.median_of_means:.1f}, worst frame "
                 f"{self.max_of_means:.1f}); per-frame max: mean {self.mean_of_max:.1f}, largest "
-                f"{self.max:.1f}; frames with max <= 100 mm: {100 * self.frac_max_le_100:.1f} %")
+                f"{self.max:.1f}; frames with max <= 100 mm: {100 * self.frac_max_le_100:.1f} % "
+                f"(longest run above: {self.longest_run_over_100} frames; last frame max "
+                f"{self.last_frame_max:.0f} mm)")
 
 
 def summarise(errors: torch.Tensor | np.ndarray) -> ErrorSummary:
     """Summary of ``(T, J)`` joint errors (mm)."""
     e = np.asarray(errors, dtype=float)
     means, maxs = e.mean(1), e.max(1)
+    run = longest = 0
+    for bad in maxs > 100.0:
+        run = run + 1 if bad else 0
+        longest = max(longest, run)
     return ErrorSummary(len(e), float(means.mean()), float(np.median(means)), float(means.max()),
-                        float(maxs.mean()), float(maxs.max()), float((maxs <= 100.0).mean()))
+                        float(maxs.mean()), float(maxs.max()), float((maxs <= 100.0).mean()),
+                        longest, float(maxs[-1]))

@@ -135,7 +135,7 @@ class Sampler:
                     noise = torch.randn(n, d, generator=generator, dtype=torch.float64) * cov.diagonal().sqrt()
                 else:
                     noise = gaussian_noise(n, cov, generator)
-            x = parents.clone()
+            x = parents                 # (advanced indexing made a copy)
             x[:, idx] += noise
             if cfg.elitist:
                 x[0] = cur.best()       # the best pose so far is always re-evaluated undisturbed

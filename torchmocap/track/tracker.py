@@ -83,14 +83,17 @@ class Tracker:
         self.fk = FastKinematics(model, space, self.template)
         self.sampler = Sampler(sampler, space, model.parents.tolist(), space.sigma(fps))
         self.particles: ParticleSet | None = None
+        self.hypotheses: torch.Tensor | None = None
         self.last: torch.Tensor | None = None
 
     def start(self, x0: torch.Tensor) -> None:
-        """Begin from the reduced pose ``x0 (D,)`` or a set of hypotheses ``(K, D)``; raises
-        :class:`InputError` if a pose is outside the joint limits."""
+        """Begin from the reduced pose ``x0 (D,)`` or from ``(K, D)`` alternative hypotheses
+        (e.g. headings), which the first tracked frame searches one by one, keeping the best;
+        raises :class:`InputError` if a pose is outside the joint limits."""
         x0 = x0.detach().double().reshape(-1, self.space.dim)
         self.space.validate(x0, "initial pose")
-        self.particles = ParticleSet.uniform(x0.clone())
+        self.particles = ParticleSet.uniform(x0[:1].clone())
+        self.hypotheses = x0.clone() if len(x0) > 1 else None
         self.last = x0[0].clone()
 
     def restore(self, particles: ParticleSet, last: torch.Tensor) -> None:
@@ -124,6 +127,13 @@ class Tracker:
                 evaluations += x.shape[0]
                 return self.score(x, obs, parts)
 
+            if self.hypotheses is not None:
+                # one sampler step from each hypothesis; keep the set whose best pose fits best
+                sets = [self.sampler.step(ParticleSet.uniform(h[None].clone()), score, gen)
+                        for h in self.hypotheses]
+                fits = [float(score(self.sampler.estimate(p)[None], None)[0]) for p in sets]
+                self.particles = sets[int(np.argmin(fits))]
+                self.hypotheses = None
             for _ in range(max(1, refine)):
                 self.particles = self.sampler.step(self.particles, score, gen)
             self.last = self.sampler.estimate(self.particles)
