@@ -199,6 +199,26 @@ def test_resume_gives_the_uninterrupted_result(scene, tmp_path, monkeypatch):
         assert (tmp_path / "cut" / f).exists()
 
 
+def test_resume_after_a_rough_start_skips_the_heading_search(scene, tmp_path, monkeypatch):
+    opts = TrackOptions(init="default", preset="bihs_fast", particles_scale=0.3, stop=3)
+    full = np.load(track(scene, tmp_path / "full", opts, progress=False).out / "poses.npz")["poses"]
+    calls = {"n": 0}
+    original = Tracker.track
+
+    def crash(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(Tracker, "track", crash)
+    with pytest.raises(KeyboardInterrupt):
+        track(scene, tmp_path / "cut", opts, progress=False)
+    monkeypatch.setattr(Tracker, "track", original)
+    track(scene, tmp_path / "cut", opts, resume=True, progress=False)
+    assert np.array_equal(full, np.load(tmp_path / "cut" / "poses.npz")["poses"])
+
+
 def test_resume_refuses_other_settings(scene, tmp_path):
     track(scene, tmp_path / "r", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=2), progress=False)
     with pytest.raises(InputError, match="other settings"):

@@ -97,8 +97,10 @@ class Tracker:
         self.last = x0[0].clone()
 
     def restore(self, particles: ParticleSet, last: torch.Tensor) -> None:
-        """Continue from a saved particle set (see :mod:`.run`)."""
+        """Continue from a saved particle set (see :mod:`.run`); the first-frame search over
+        initial hypotheses is already done."""
         self.particles = particles
+        self.hypotheses = None
         self.last = last.double()
 
     def score(self, x: torch.Tensor, obs, parts=None) -> torch.Tensor:
