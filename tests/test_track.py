@@ -167,23 +167,28 @@ def test_bihs_tracks_the_builtin_scene(scene, model, space):
     assert np.mean(errs) < 0.04
 
 
-def test_resume_gives_the_uninterrupted_result(scene, tmp_path, monkeypatch):
-    opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=8)
-    full = track(scene, tmp_path / "full", opts, progress=False)
-    assert full.frames == 8
+def _interrupted_run(monkeypatch, scene, out, opts, at_call: int) -> None:
+    """Run ``track`` with Ctrl-C arriving at the ``at_call``-th frame."""
     calls = {"n": 0}
     original = Tracker.track
 
     def crash(self, *a, **k):
         calls["n"] += 1
-        if calls["n"] == 5:
+        if calls["n"] == at_call:
             raise KeyboardInterrupt
         return original(self, *a, **k)
 
     monkeypatch.setattr(Tracker, "track", crash)
     with pytest.raises(KeyboardInterrupt):
-        track(scene, tmp_path / "cut", opts, progress=False)
+        track(scene, out, opts, progress=False)
     monkeypatch.setattr(Tracker, "track", original)
+
+
+def test_resume_gives_the_uninterrupted_result(scene, tmp_path, monkeypatch):
+    opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=8)
+    full = track(scene, tmp_path / "full", opts, progress=False)
+    assert full.frames == 8
+    _interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=5)
     kept = (tmp_path / "cut" / "frames.jsonl").read_text().splitlines()
     assert len(kept) == 4
     assert json.loads((tmp_path / "cut" / "track.json").read_text())["complete"] is False
@@ -202,19 +207,7 @@ def test_resume_gives_the_uninterrupted_result(scene, tmp_path, monkeypatch):
 def test_resume_after_a_rough_start_skips_the_heading_search(scene, tmp_path, monkeypatch):
     opts = TrackOptions(init="default", preset="bihs_fast", particles_scale=0.3, stop=3)
     full = np.load(track(scene, tmp_path / "full", opts, progress=False).out / "poses.npz")["poses"]
-    calls = {"n": 0}
-    original = Tracker.track
-
-    def crash(self, *a, **k):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-        return original(self, *a, **k)
-
-    monkeypatch.setattr(Tracker, "track", crash)
-    with pytest.raises(KeyboardInterrupt):
-        track(scene, tmp_path / "cut", opts, progress=False)
-    monkeypatch.setattr(Tracker, "track", original)
+    _interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=3)
     track(scene, tmp_path / "cut", opts, resume=True, progress=False)
     assert np.array_equal(full, np.load(tmp_path / "cut" / "poses.npz")["poses"])
 
