@@ -69,7 +69,7 @@ def test_bihs_matches_the_thesis_setting(space, name):
         assert not names & {"USL", "USR", "UAL", "UAR"} and {"OSL", "OAL", "HS", "BEC"} <= names
     assert {space.names[i].split(".")[0] for i in first.estimates} == {"BEC", "LS", "US"}
     assert [len(s.branches) for s in cfg.stages[1:]] == [5, 5]
-    assert 9_000 <= cfg.evaluations <= 12_000        # ~10^4 evaluations per frame
+    assert 9_000 <= cfg.evaluations <= 13_000        # ~10^4 evaluations per frame
     assert isinstance(cfg.stages[1], BranchStage)
 
 

@@ -84,11 +84,11 @@ presets:
         particles: 200
 
   bihs:
-    description: branched iterative hierarchical sampling (4.5.2, Fig 4.14) at the thesis's
-      setting (10 layers x 800 particles, then 5 partitioning schemes for the legs and 5 for
-      arms and head, eqs 4.40-4.41 per partition), with one measured departure from the
-      thesis - the first APF leaves out shanks and forearms (27 of 41 d.o.f.), which lowered
-      the mean joint error on CMU scenes (see the README)
+    description: branched iterative hierarchical sampling (4.5.2, Fig 4.14) at about the
+      thesis's setting (10 layers x 800 particles, then 5 partitioning schemes for the legs and
+      5 for arms and head), with two measured departures from the thesis - the first APF leaves
+      out shanks and forearms (27 of 41 d.o.f.), and the limb partitions get twice the particles
+      of eq 4.40; both lowered the joint errors on CMU scenes (see the README)
     stages:
       - &first {params: [torso, thigh_L, thigh_R, upper_arm_L, upper_arm_R, head], estimates: [torso],
                 layers: 10, particles: 800}
@@ -100,7 +100,7 @@ presets:
           - [thigh_L+shank_L, thigh_R+shank_R]
           - [thigh_R+shank_R, thigh_L+shank_L]
         layers: auto
-        particles: auto
+        particles: auto x2
       - &arms
         branches:
           - [head, upper_arm_L, forearm_L, upper_arm_R, forearm_R]
@@ -109,14 +109,15 @@ presets:
           - [upper_arm_L+forearm_L, upper_arm_R+forearm_R, head]
           - [head+upper_arm_L+upper_arm_R, forearm_L+forearm_R]
         layers: auto
-        particles: auto
+        particles: auto x2
 
   bihs_thesis:
-    description: BIHS exactly as Fig 4.14 - the first APF over the full state
+    description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41
+      for the limb partitions
     stages:
       - {params: all, estimates: [torso], layers: 10, particles: 800}
-      - *legs
-      - *arms
+      - {<<: *legs, particles: auto}
+      - {<<: *arms, particles: auto}
 
   bihs_adaptive:
     description: BIHS with adaptive sample sets (4.5.3, eqs 4.42-4.46) and covariance-scaled
@@ -129,7 +130,8 @@ presets:
       - *arms
 
   bihs_fast:
-    description: BIHS with about a third of the particle evaluations (10 layers x 200 particles)
+    description: BIHS with a quarter of the first APF's particles (10 layers x 200), about half
+      the evaluations of bihs
     stages:
       - {params: [torso, thigh_L, thigh_R, upper_arm_L, upper_arm_R, head], estimates: [torso],
          layers: 10, particles: 200}
