@@ -88,7 +88,8 @@ presets:
       thesis's setting (10 layers x 800 particles, then 5 partitioning schemes for the legs and
       5 for arms and head), with two measured departures from the thesis - the first APF leaves
       out shanks and forearms (27 of 41 d.o.f.), and the limb partitions get twice the particles
-      of eq 4.40; both lowered the joint errors on CMU scenes (see the README)
+      of eq 4.40 and start diffusing at 1.5 sigma; each lowered the joint errors on CMU scenes
+      (see the README)
     stages:
       - &first {params: [torso, thigh_L, thigh_R, upper_arm_L, upper_arm_R, head], estimates: [torso],
                 layers: 10, particles: 800}
@@ -101,6 +102,7 @@ presets:
           - [thigh_R+shank_R, thigh_L+shank_L]
         layers: auto
         particles: auto x2
+        std: 1.5
       - &arms
         branches:
           - [head, upper_arm_L, forearm_L, upper_arm_R, forearm_R]
@@ -110,14 +112,15 @@ presets:
           - [head+upper_arm_L+upper_arm_R, forearm_L+forearm_R]
         layers: auto
         particles: auto x2
+        std: 1.5
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41
       for the limb partitions
     stages:
       - {params: all, estimates: [torso], layers: 10, particles: 800}
-      - {<<: *legs, particles: auto}
-      - {<<: *arms, particles: auto}
+      - {<<: *legs, particles: auto, std: 1}
+      - {<<: *arms, particles: auto, std: 1}
 
   bihs_adaptive:
     description: BIHS with adaptive sample sets (4.5.3, eqs 4.42-4.46) and covariance-scaled
