@@ -148,7 +148,7 @@ class Tracker:
 def standing_height(model: BodyModel) -> float:
     """Pelvis height (m) of the null pose standing with its soles on the floor (z = 0)."""
     kin = model(torch.zeros(1, model.full_dim, dtype=torch.float64))
-    return float(-torch.cat([kin.joints[0], kin.endpoints[0]])[:, 2].min())
+    return float(-kin.joints[0, :, 2].min())            # part origins and endpoints (soles)
 
 
 def locate_subject(cameras: list[Camera], foreground) -> np.ndarray:
