@@ -59,8 +59,8 @@ def report(name: str, rows: list[dict], label_key: str, title: str, fps: float) 
     for r in rows:
         lines.append(f"| {r[label_key]} | {r['evaluations_per_frame']:,.0f} | {r['seconds_per_frame']:.3f} | "
                      f"{r['mean']:.1f} | {r['max_of_means']:.1f} | {r['mean_of_max']:.1f} | {r['max']:.1f} | "
-                     f"{100 * r['frac_max_le_100']:.1f} % | {r.get('longest_run_over_100', '?')} | "
-                     f"{r.get('last_frame_max', float('nan')):.0f} |")
+                     f"{100 * r['frac_max_le_100']:.1f} % | {r['longest_run_over_100']} | "
+                     f"{r['last_frame_max']:.0f} |")
     (d / "summary.md").write_text("\n".join(lines) + "\n")
     (d / "summary.json").write_text(json.dumps([{k: v for k, v in r.items() if not k.startswith("_")}
                                                 for r in rows], indent=2))

@@ -17,6 +17,7 @@ import torch
 
 from ..config import config_dir, load_yaml
 from ..errors import FormatError, InputError, check_finite, check_shape
+from .rotations import wrap_angle
 from .tables import AXES, BodyTables
 
 TRANSLATION_NAMES = ("BEC.tx", "BEC.ty", "BEC.tz")
@@ -172,14 +173,14 @@ class PoseSpace(torch.nn.Module):
         wrap = torch.nonzero(self.is_pelvis_rotation)[:, 0]
         if len(wrap):
             x = x.clone()
-            x[:, wrap] = torch.remainder(x[:, wrap] + torch.pi, 2 * torch.pi) - torch.pi
+            x[:, wrap] = wrap_angle(x[:, wrap])
         return torch.clamp(x, lo, hi)
 
     def clamp_full(self, full: torch.Tensor) -> torch.Tensor:
         """Clamp a ``(N, 87)`` full pose to the joint limits (pelvis rotation wrapped)."""
         lo, hi = self.full_lower.to(full), self.full_upper.to(full)
         rot = full[:, 3:6]
-        full = torch.cat([full[:, :3], torch.remainder(rot + torch.pi, 2 * torch.pi) - torch.pi,
+        full = torch.cat([full[:, :3], wrap_angle(rot),
                           full[:, 6:]], 1)
         return torch.maximum(torch.minimum(full, hi), lo)
 

@@ -12,6 +12,11 @@ import math
 import torch
 
 
+def wrap_angle(a: torch.Tensor) -> torch.Tensor:
+    """Angles wrapped into [-pi, pi)."""
+    return torch.remainder(a + torch.pi, 2 * torch.pi) - torch.pi
+
+
 def euler_to_matrix(angles: torch.Tensor) -> torch.Tensor:
     """``(..., 3)`` angles (rt, rn, rb) in radians -> ``(..., 3, 3)`` matrices ``R_b R_n R_t``."""
     c = torch.cos(angles)

@@ -28,7 +28,8 @@ class Motion:
         outside it are set to the null pose's and coupled spine joints to their least-squares
         coupled values, so that a tracker of that set can represent the ground truth exactly."""
         from ..body.pose import PoseSpace, load_dof_set
-        tables = BodyModel().tables
+        from ..body.tables import load_tables
+        tables = load_tables()
         space = PoseSpace(tables, load_dof_set(tables, dof_set))
         poses = space.to_full(space.clamp(space.from_full(self.poses.double())))
         return Motion(poses, self.lengths, self.fps, f"{self.source}, restricted to the {dof_set!r} d.o.f. set")

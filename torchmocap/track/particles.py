@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..body.rotations import wrap_angle
 from ..errors import InputError
 
 
@@ -46,7 +47,7 @@ class ParticleSet:
         wrap at +-pi) are averaged as offsets from the best particle."""
         ref = self.best()
         d = self.x - ref
-        d = torch.where(wrap, torch.remainder(d + torch.pi, 2 * torch.pi) - torch.pi, d)
+        d = torch.where(wrap, wrap_angle(d), d)
         return ref + (self.weights[:, None] * d).sum(0)
 
 

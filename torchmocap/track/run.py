@@ -215,7 +215,7 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
 def _row(r: FrameResult) -> dict:
     return {"frame": r.frame, "pose": r.pose.tolist(), "reduced": r.reduced.tolist(),
             "evaluations": r.evaluations, "seconds": round(r.seconds, 6), "shape_error": r.shape_error,
-            "foreground": r.foreground, "flags": r.flags}
+            "foreground": r.foreground, "relative_error": r.relative_error, "flags": r.flags}
 
 
 def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOptions, meta: dict,
@@ -236,7 +236,7 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
         f.write("frame,evaluations,seconds,shape_error,foreground,relative_error,flags\n")
         for r in rows:
             f.write(f"{r['frame']},{r['evaluations']},{r['seconds']:.6f},{r['shape_error']},{r['foreground']},"
-                    f"{r['shape_error'] / max(r['foreground'], 1):.5f},{' '.join(r['flags'])}\n")
+                    f"{r['relative_error']:.5f},{' '.join(r['flags'])}\n")
     secs = np.array([r["seconds"] for r in rows])
     evals = np.array([r["evaluations"] for r in rows])
     summary = TrackSummary(out, len(rows), 0, float(np.median(secs[1:] if len(secs) > 1 else secs)),
@@ -246,11 +246,11 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
         from ..evaluate.plots import plot_errors
         frames = [r["frame"] for r in rows]
         err = joint_errors(model, final, data.joints[frames])
-        np.savetxt(out / "errors.csv", np.c_[frames, err.mean(1).numpy(), err.max(1).values.numpy()],
+        mean, mx = err.mean(1).numpy(), err.max(1).values.numpy()
+        np.savetxt(out / "errors.csv", np.c_[frames, mean, mx],
                    delimiter=",", header="frame,mean_mm,max_mm", comments="", fmt=["%d", "%.2f", "%.2f"])
-        s = summarise(err)
-        summary.errors = s.as_dict()
-        plot_errors(out / "errors.png", {opts.preset: (err.mean(1).numpy(), err.max(1).values.numpy())},
+        summary.errors = summarise(err).as_dict()
+        plot_errors(out / "errors.png", {opts.preset: (mean, mx)},
                     fps=fps, first=frames[0], title=f"{opts.preset}: joint errors against ground truth")
     if opts.overlay:
         _overlay(out / "overlay.mp4", rows, model, data, meta)
@@ -274,7 +274,7 @@ def _overlay(path: Path, rows: list[dict], model: BodyModel, data, meta: dict) -
             masks = renderer.render(kin)[0].numpy()
             fg = data.foreground(r["frame"])
             md = [masks[c, :m.shape[0], :m.shape[1]] for c, m in enumerate(fg)]
-            cap = f"frame {r['frame']}  e_s/|F| {r['shape_error'] / max(r['foreground'], 1):.3f}"
+            cap = f"frame {r['frame']}  e_s/|F| {r['relative_error']:.3f}"
             video.write(overlay_tile(fg, md, names, cap))
     finally:
         video.close()

@@ -26,9 +26,9 @@ ScoreFn = Callable[[torch.Tensor, "tuple[int, ...] | None"], torch.Tensor]
 def own_parameters(space: PoseSpace, n_parts: int) -> list[set[int]]:
     """For every body part, the reduced parameters that rotate (or, for the pelvis, move) it."""
     own: list[set[int]] = [set() for _ in range(n_parts)]
-    for k, s in enumerate(space.src.tolist()):
-        if s >= 0:
-            own[0 if k < 3 else (k - 3) // 3].add(s)
+    for i in range(space.dim):
+        for p in space.parts_of([i]):
+            own[p].add(i)
     return own
 
 
