@@ -15,6 +15,8 @@ from torchmocap.io.masks import open_dataset
 from torchmocap.io.scene import read_scene
 from torchmocap.sim.motion import Motion, builtin_motion
 from torchmocap.sim.scene import SceneOptions, write_scene
+from torchmocap.observe.weights import WeightFunction
+from torchmocap.track import layer_kernels
 from torchmocap.track.config import AnnealStage, BranchStage, available_presets, load_sampler
 from torchmocap.track.particles import ParticleSet, gaussian_noise, systematic_resample, weighted_covariance
 from torchmocap.track.run import TrackOptions, track
@@ -124,6 +126,51 @@ def test_gaussian_noise_has_the_requested_covariance():
     cov[2] = cov[:, 2] = 0.0            # singular, as a collapsed particle set can be
     z = gaussian_noise(200_000, cov, g)
     assert torch.allclose(z.T @ z / len(z), cov, atol=0.03 * float(cov.abs().max()))
+
+
+@pytest.mark.parametrize("elitist", [True, False])
+def test_layer_propagation_matches_the_torch_operations(space, elitist):
+    """The fused numba layer (resample, diffuse, elitism, clamp) against systematic_resample,
+    tensor arithmetic and PoseSpace.clamp, with poses pushed past the limits and pelvis
+    rotations past +-pi."""
+    g = torch.Generator().manual_seed(4)
+    n0, n = 60, 45
+    x_prev = space.clamp(torch.randn(n0, space.dim, generator=g, dtype=torch.float64))
+    errors = torch.rand(n0, generator=g, dtype=torch.float64)
+    log_w = torch.log_softmax(torch.randn(n0, generator=g, dtype=torch.float64) * 3, 0)
+    k = space.names.index("BEC.rt")
+    cols = torch.tensor(sorted({k, *torch.randperm(space.dim, generator=g)[:9].tolist()}))
+    noise = torch.randn(n, len(cols), generator=g, dtype=torch.float64) * 4
+    scale = torch.rand(len(cols), generator=g, dtype=torch.float64) + 0.5
+    elite = int(torch.argmin(errors)) if elitist else -1
+    # systematic_resample draws its one uniform offset from the generator: give the kernel the same
+    u0 = float(torch.rand(1, generator=torch.Generator().manual_seed(9), dtype=torch.float64))
+    ref = x_prev[systematic_resample(log_w, n, torch.Generator().manual_seed(9))]
+    ref[:, cols] += noise * scale
+    if elitist:
+        ref[0] = x_prev[elite]
+    ref = space.clamp(ref)
+
+    out = np.empty((n, space.dim))
+    layer_kernels.propagate(x_prev.numpy(), log_w.numpy(), u0, noise.numpy(), cols.numpy().astype(np.int64),
+                            scale.numpy(), elite, space.lower.double().numpy(), space.upper.double().numpy(),
+                            space.is_pelvis_rotation.numpy(), out)
+    assert np.allclose(out, ref.numpy(), rtol=0, atol=1e-12)
+    c = cols.tolist().index(k)
+    assert bool(((noise[:, c] * scale[c]).abs() > torch.pi).any())      # the wrap was exercised
+    assert np.all((out[:, k] >= -np.pi) & (out[:, k] < np.pi))
+
+
+@pytest.mark.parametrize("errors", [[5.0, 3.0, 9.0, 3.0, 7.5], [4.0, 4.0, 4.0], [1.0]])
+def test_layer_weights_match_the_weight_function(errors):
+    e = torch.tensor(errors, dtype=torch.float64)
+    out = np.empty(len(e))
+    assert layer_kernels.power_log_weights(e.numpy(), 8.0, out)
+    ref = WeightFunction("power", beta=8.0)(e).numpy()
+    assert np.array_equal(np.isinf(out), np.isinf(ref))
+    fin = np.isfinite(ref)
+    assert np.allclose(out[fin], ref[fin], rtol=0, atol=1e-12)
+    assert not layer_kernels.power_log_weights(np.array([1.0, np.nan]), 8.0, out[:2])
 
 
 def test_render_sets_follow_the_estimated_parameters(model, space):

@@ -54,7 +54,8 @@ class ParticleSet:
 def systematic_resample(log_w: torch.Tensor, n: int, generator: torch.Generator) -> torch.Tensor:
     """``(n,)`` indices drawn with probabilities ``exp(log_w)`` by systematic resampling (one
     uniform offset, n evenly spaced points on the cumulative weights: lower variance than n
-    independent draws)."""
+    independent draws).  The torch reference of :func:`.layer_kernels.propagate`, which the
+    samplers run."""
     if n < 1:
         raise InputError(f"cannot resample {n} particles")
     w = torch.softmax(log_w, 0)

@@ -12,12 +12,14 @@ from __future__ import annotations
 
 from typing import Callable
 
+import numpy as np
 import torch
 
 from ..body.pose import PoseSpace
-from ..observe.weights import WeightFunction
+from ..errors import InputError
+from . import layer_kernels
 from .config import MIN_PARTICLES, AnnealStage, BranchStage, SamplerConfig
-from .particles import ParticleSet, gaussian_noise, systematic_resample, weighted_covariance
+from .particles import ParticleSet, gaussian_noise, weighted_covariance
 
 #: ``score(x (N, D) float64, parts or None) -> (N,) float64 shape errors``
 ScoreFn = Callable[[torch.Tensor, "tuple[int, ...] | None"], torch.Tensor]
@@ -69,8 +71,10 @@ class Sampler:
         self.space = space
         self.sigma = sigma.double()
         self.render_sets = RenderSets(space, list(parents))
-        self.weight = WeightFunction("power", beta=config.beta)
         self.wrap = space.is_pelvis_rotation.clone()
+        self.wrap_np = self.wrap.numpy().astype(np.bool_)
+        self.lower = space.lower.double().numpy().copy()
+        self.upper = space.upper.double().numpy().copy()
 
     def step(self, prev: ParticleSet, score: ScoreFn, generator: torch.Generator) -> ParticleSet:
         """Particle set of the new frame from the previous frame's set."""
@@ -99,11 +103,20 @@ class Sampler:
                 b_est = b_est | set(s.estimates)
             outs.append(b_cur)
         merged = ParticleSet.concat(outs)
-        return ParticleSet(merged.x, merged.errors, self.weight(merged.errors)), b_est
+        return self._weigh(merged.x.numpy(), merged.errors), b_est
+
+    def _weigh(self, x: np.ndarray, errors: torch.Tensor) -> ParticleSet:
+        """The particle set of poses ``x`` scored ``errors``, weighted by eqs 4.27 and 4.29."""
+        e = errors.double().numpy()
+        log_w = np.empty(len(e))
+        if not layer_kernels.power_log_weights(e, float(self.config.beta), log_w):
+            raise InputError("shape errors must be finite")
+        return ParticleSet(torch.from_numpy(x), errors.double(), torch.from_numpy(log_w))
 
     def _anneal(self, cur: ParticleSet, stage: AnnealStage, estimated, score, generator) -> ParticleSet:
         cfg = self.config
         idx = torch.tensor(stage.params)
+        cols = idx.numpy().astype(np.int64)
         sig = self.sigma[idx] * stage.std
         parts = self.render_sets(estimated | set(stage.params))
         M, N = stage.layers, stage.particles
@@ -123,24 +136,21 @@ class Sampler:
                 if spread < r:                                                # aspired resolution
                     break
                 n = max(MIN_PARTICLES, int(round(0.5 * (shrink ** k + spread) * N)))   # 4.43-4.46
-            parents = cur.x[systematic_resample(cur.log_w, n, generator)]
+            u0 = float(torch.rand(1, generator=generator, dtype=torch.float64))   # systematic resampling
             if k == 0 or cfg.diffusion == "constant":
-                noise = torch.randn(n, d, generator=generator, dtype=torch.float64) * (sig * shrink ** k)
+                noise, scale = torch.randn(n, d, generator=generator, dtype=torch.float64), sig * shrink ** k
             else:
                 # Alg 4.4 line 6 with Sigma replaced by the set's (co)variance: alpha_m Sigma_{t,m+1}
                 # on the same schedule as the constant diffusion, plus a floor of (r sigma / 2)^2 so
                 # that a collapsed set keeps searching at the finest resolution
                 cov = cov * shrink ** (2 * k) + torch.diag((0.5 * r * sig) ** 2)
                 if cfg.diffusion == "variance":
-                    noise = torch.randn(n, d, generator=generator, dtype=torch.float64) * cov.diagonal().sqrt()
+                    noise, scale = torch.randn(n, d, generator=generator, dtype=torch.float64), cov.diagonal().sqrt()
                 else:
-                    noise = gaussian_noise(n, cov, generator)
-            x = parents                 # (advanced indexing made a copy)
-            x[:, idx] += noise
-            if cfg.elitist:
-                x[0] = cur.best()       # the best pose so far is always re-evaluated undisturbed
-            x = self.space.clamp(x)
-            errors = score(x, parts)
-            cur = ParticleSet(x, errors, self.weight(errors))
+                    noise, scale = gaussian_noise(n, cov, generator), torch.ones(d, dtype=torch.float64)
+            elite = int(torch.argmin(cur.errors)) if cfg.elitist else -1   # re-evaluated undisturbed
+            x = np.empty((n, self.space.dim))
+            layer_kernels.propagate(cur.x.numpy(), cur.log_w.numpy(), u0, noise.numpy(), cols,
+                                    scale.numpy(), elite, self.lower, self.upper, self.wrap_np, x)
+            cur = self._weigh(x, score(torch.from_numpy(x), parts))
         return cur
-
