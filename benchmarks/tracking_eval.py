@@ -11,11 +11,15 @@ ground truth of the first frame, seed 0):
   cameras   BIHS with 1..6 cameras (thesis 4.6.1.1, Fig 4.16)
   realism   BIHS with segmentation noise (jitter 1 px, 2 holes, 1 blob, foot shadows) and a
             5 % shape mismatch (inner lengths +-5 %, outer scale +5 %)
+  clips     BIHS on 8 noise-free 10 s clips of all three CMU sessions (robustness: the share of
+            frames whose largest joint error is <= 100 mm, per clip and over all of them)
 
 Writes benchmarks/results/tracking/<experiment>/{summary.md, summary.json, errors.png} and
 every run's result folder.  Scenes are cached under benchmarks/results/tracking/scenes.
 
-Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism]
+Result folders are reused (an interrupted experiment continues); delete them to re-measure.
+
+Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism clips]
            [--source ../shared/data/cmu/13_29.amc] [--start 20] [--duration 10]
 """
 from __future__ import annotations
@@ -33,6 +37,9 @@ from torchmocap.evaluate.plots import plot_errors
 ROOT = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).resolve().parent / "results" / "tracking"
 SAMPLERS = ["sir", "apf", "apf_csd", "ps", "ihs", "bihs_thesis", "bihs"]
+#: (CMU session, start s) of the 10 s clips of the `clips` experiment
+CLIPS = [("13_29", 2), ("13_29", 12), ("13_29", 20), ("13_30", 0), ("13_30", 8), ("14_14", 5),
+         ("14_14", 20), ("14_14", 28)]
 
 
 def scene(name: str, source: Path, start: float, duration: float, **kw) -> Path:
@@ -72,7 +79,7 @@ def report(name: str, rows: list[dict], label_key: str, title: str, fps: float) 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--experiments", nargs="+", default=["samplers", "cameras", "realism"],
-                    choices=["samplers", "cameras", "realism"])
+                    choices=["samplers", "cameras", "realism", "clips"])
     ap.add_argument("--source", type=Path, default=ROOT.parent / "shared" / "data" / "cmu" / "13_29.amc")
     ap.add_argument("--start", type=float, default=20.0, help="clip start (s)")
     ap.add_argument("--duration", type=float, default=10.0, help="clip length (s)")
@@ -97,6 +104,16 @@ def main() -> None:
                    holes=2.0, blobs=1.0, shadows=True, length_error=5.0, scale_error=5.0)
         rows = [{**run(sc, OUT / "realism" / "bihs", "bihs"), "scene": "noise + 5 % shape mismatch"}]
         report("realism", rows, "scene", f"BIHS, {tag}, segmentation noise and 5 % shape mismatch", fps)
+    if "clips" in args.experiments:
+        rows = []
+        for stem, start in CLIPS:
+            name = f"{stem}_{start:g}s_10s"
+            sc = scene(f"{name}_3cam", args.source.with_name(f"{stem}.amc"), start, 10.0, cameras=3)
+            rows.append({**run(sc, OUT / "clips" / name, "bihs"), "clip": name})
+        n = sum(r["frames"] for r in rows)
+        ok = sum(r["frac_max_le_100"] * r["frames"] for r in rows)
+        report("clips", rows, "clip", f"BIHS on {len(rows)} CMU clips, 3 cameras, noise-free: "
+               f"{100 * ok / n:.1f} % of all {n} frames with max <= 100 mm", fps)
 
 
 if __name__ == "__main__":

@@ -69,9 +69,11 @@ def test_bihs_matches_the_thesis_setting(space, name):
     if name == "bihs_thesis":
         assert len(first.params) == space.dim
         assert all(x.std == 1.0 and x.particles == max(20, -(-20 * len(x.params) // 5)) for x in limbs)
+        assert cfg.estimate == "best"
     else:        # ours: no shanks or forearms in the first APF; limbs 2x eq 4.40, starting at 1.5 sigma
         assert not names & {"USL", "USR", "UAL", "UAR"} and {"OSL", "OAL", "HS", "BEC"} <= names
         assert all(x.std == 1.5 and x.particles == max(20, -(-40 * len(x.params) // 5)) for x in limbs)
+        assert cfg.estimate == "mean"
     assert {space.names[i].split(".")[0] for i in first.estimates} == {"BEC", "LS", "US"}
     assert [len(s.branches) for s in cfg.stages[1:]] == [5, 5]
     assert 9_000 <= cfg.evaluations <= 13_000        # ~10^4 evaluations per frame

@@ -89,7 +89,8 @@ presets:
       5 for arms and head), with two measured departures from the thesis - the first APF leaves
       out shanks and forearms (27 of 41 d.o.f.), and the limb partitions get twice the particles
       of eq 4.40 and start diffusing at 1.5 sigma; each lowered the joint errors on CMU scenes
-      (see the README)
+      (see the README); the estimate is the weighted mean of the final set
+    estimate: mean
     stages:
       - &first {params: [torso, thigh_L, thigh_R, upper_arm_L, upper_arm_R, head], estimates: [torso],
                 layers: 10, particles: 800}
