@@ -44,7 +44,40 @@ def test_cli_errors_are_clear(tmp_path, capsys):
     assert main(["convert", str(tmp_path / "missing.npz"), str(tmp_path / "m.txt")]) == 2
 
 
-@pytest.mark.parametrize("cmd", ["demo", "info", "retarget", "convert", "calib", "rig", "mesh", "scene", "track"])
+@pytest.mark.parametrize("cmd", ["demo", "info", "retarget", "convert", "calib", "rig", "mesh", "scene", "track",
+                                 "learn", "recognize"])
 def test_help_for_every_command(cmd):
     r = subprocess.run([sys.executable, "-m", "torchmocap.cli", cmd, "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "usage" in r.stdout
+
+
+def test_learn_and_recognize_on_tum_layout_sequences(tmp_path, capsys):
+    """Two labelled sequences in the TUM-kitchen layout, written by the package: learn a graph
+    from one, recognise the other, score it against its labels."""
+    from _activities import labelled_track
+
+    from torchmocap.body import BodyModel
+    from torchmocap.io.kitchen import write_kitchen_labels, write_kitchen_poses
+    model = BodyModel()
+    for name, segs, heading in (("train", [("step", 5, 0.0), ("wave", 5, 0.0)], 0.0),
+                                ("test", [("wave", 4, 1.0), ("step", 4, 0.5)], 2.0)):
+        track, lab = labelled_track(model, segs, heading=heading)
+        d = tmp_path / name
+        d.mkdir()
+        write_kitchen_poses(d / "poses.csv", model.tables.part_names, track.positions, 25.0)
+        write_kitchen_labels(d / "labels.csv", np.arange(len(lab)), {"trunk": list(lab)})
+    assert main(["learn", str(tmp_path / "train"), "--out", str(tmp_path / "g.npz")]) == 0
+    assert "vertices from 1 sequences" in capsys.readouterr().out
+    assert main(["recognize", str(tmp_path / "g.npz"), str(tmp_path / "test"), "--out", str(tmp_path / "r"),
+                 "--labels", str(tmp_path / "test" / "labels.csv")]) == 0
+    out = capsys.readouterr().out
+    acc = float(out.split("frame accuracy ")[1].split(" %")[0])
+    assert acc > 85
+    assert (tmp_path / "r" / "confusion_trunk.png").stat().st_size > 1000
+    assert (tmp_path / "r" / "labels.csv").read_text().startswith("instance,trunk")
+    (tmp_path / "bad.npz").write_text("x")
+    assert main(["recognize", str(tmp_path / "bad.npz"), str(tmp_path / "test"), "--out", str(tmp_path / "r")]) == 2
+    assert "bad.npz" in capsys.readouterr().err
+    assert main(["learn", str(tmp_path / "train"), "--out", str(tmp_path / "h.npz"), "--labels",
+                 str(tmp_path / "test" / "labels.csv")]) == 2       # 200 label rows for 250 frames
+    assert "label rows" in capsys.readouterr().err

@@ -253,3 +253,83 @@ def track_dataset(dataset: str | Path, out: str | Path, *, frames: str | None = 
     from .track.run import TrackOptions, track
     start, stop = parse_frames(frames)
     return track(dataset, out, TrackOptions(start=start, stop=stop, **options), resume=resume, progress=progress)
+
+
+def read_track_labels(path: str | Path, n: int, fps: float, *, label_fps: float = 120.0,
+                      start: float = 0.0) -> dict:
+    """Per-frame labels ``{stream: (n,) str}`` for a track of n frames at ``fps``: a TUM-kitchen
+    ``labels.csv`` (``instance,<stream>...``, one row per pose) or a ``frame,label`` file of the
+    source recording at ``label_fps`` (the mocap6 CMU labels; the track starting ``start`` s
+    into it)."""
+    from .errors import FormatError
+    from .io.kitchen import read_kitchen_labels
+    from .io.labels import labels_at_rate, read_frame_labels
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"label file {path} not found")
+    head = path.read_text().split("\n", 1)[0].strip().split(",")
+    if head[0] == "instance":
+        _, streams = read_kitchen_labels(path)
+        for s, lab in streams.items():
+            if len(lab) != n:
+                raise FormatError(path, f"{len(lab)} label rows for {n} pose frames")
+        return {s: np.array(v, dtype=str) for s, v in streams.items()}
+    frames, lab = read_frame_labels(path)
+    return {"label": labels_at_rate(frames, lab, label_fps, fps, n, start=start, path=path)}
+
+
+def learn_graph(poses: list, out: str | Path, *, labels: list | None = None, graph: str | Path | None = None,
+                s: int = 7, min_move: float = 0.02, eps_sn: float = 0.05, eps_tn: int = 25,
+                label_fps: float = 120.0, label_start: float = 0.0, progress: bool = True):
+    """Build (or, with ``graph``, extend) a spatio-temporal neighbourhood graph from pose files
+    (native .npz, our BVH, TUM-kitchen CSV or sequence folders, whose labels.csv is used) with
+    optional per-file labels; writes it to ``out`` and returns it."""
+    from tqdm import tqdm
+
+    from .errors import InputError
+    from .motion.graph import GraphSettings, MotionGraph, load_graph
+    from .motion.snippets import load_joint_track
+    if labels is not None and len(labels) != len(poses):
+        raise InputError(f"{len(poses)} pose files but {len(labels)} label files")
+    g = load_graph(graph) if graph else MotionGraph(GraphSettings(s, min_move, eps_sn, eps_tn))
+    for i, path in enumerate(tqdm(poses, desc="learning", unit="sequence", disable=not progress)):
+        track = load_joint_track(path)
+        lab_path = labels[i] if labels else (Path(path) / "labels.csv" if Path(path).is_dir() else None)
+        lab = None
+        if lab_path is not None and Path(lab_path).exists():
+            lab = read_track_labels(lab_path, len(track), track.fps, label_fps=label_fps, start=label_start)
+        if len(g) and (lab is None) != (not g.g.nodes[0]["labels"]):
+            raise InputError(f"{path}: mixing labelled and unlabelled sequences in one graph")
+        g.add_track(track, lab, name=str(path))
+    g.save(out)
+    return g
+
+
+def recognize(graph: str | Path, poses: str | Path, out: str | Path, *, labels: str | Path | None = None,
+              smoothing: str = "hmm", relax: float = 2.0, label_fps: float = 120.0,
+              label_start: float = 0.0) -> dict:
+    """Label every frame of a pose file with the activities of a labelled graph; writes
+    ``labels.csv`` (``instance,<stream>...``) into ``out`` and, given true ``labels``, per stream
+    ``report_<stream>.md`` and ``confusion_<stream>.png``.  Returns {stream: accuracy or None}."""
+    from .io.kitchen import write_kitchen_labels
+    from .motion.graph import load_graph
+    from .motion.snippets import load_joint_track
+    from .recognize.activity import ActivityRecognizer
+    from .recognize.report import classification_report, plot_confusion
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rec = ActivityRecognizer.from_graph(load_graph(graph), smoothing=smoothing, relax=relax)
+    track = load_joint_track(poses)
+    pred = {s: rec.predict(track, s) for s in rec.streams_}
+    write_kitchen_labels(out / "labels.csv", np.arange(len(track)), {s: list(v) for s, v in pred.items()})
+    acc = {s: None for s in pred}
+    if labels is not None:
+        truth = read_track_labels(labels, len(track), track.fps, label_fps=label_fps, start=label_start)
+        for s, p in pred.items():
+            if s not in truth:
+                continue
+            rep = classification_report(truth[s], p, rec.classes_(s))
+            (out / f"report_{s}.md").write_text(rep.markdown(f"{Path(poses).name}, stream {s}") + "\n")
+            plot_confusion(out / f"confusion_{s}.png", rep, f"{Path(poses).name}, stream {s}")
+            acc[s] = rep.accuracy
+    return acc

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from .errors import TorchmocapError
 
@@ -10,7 +11,8 @@ from .errors import TorchmocapError
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="torchmocap", description=(
         "Markerless multi-camera motion capture with the RAMSIS-style anthropometric body model "
-        "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, rig, mesh, scene, track."))
+        "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, rig, mesh, scene, track, "
+        "learn, recognize."))
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="pose the body through a built-in motion and write results",
@@ -151,6 +153,46 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
+
+    lg = sub.add_parser("learn", help="build or extend a motion graph from tracked pose files",
+                        description="Learn a spatio-temporal neighbourhood graph (thesis 6.1.1) from "
+                        "pose sequences: one vertex per pose that moved >= MIN_MOVE, with its motion "
+                        "snippet; edges to temporal successors and between common temporal neighbours. "
+                        "With labels, the graph also serves activity recognition (torchmocap recognize).")
+    lg.add_argument("poses", nargs="+", help="pose files: native .npz (e.g. a track's poses.npz), our "
+                    ".bvh, TUM-kitchen poses.csv or a TUM sequence folder (its labels.csv is used)")
+    lg.add_argument("--out", required=True, help="graph file to write (.npz)")
+    lg.add_argument("--labels", nargs="+", help="one label file per pose file: TUM-kitchen labels.csv "
+                    "(instance,<stream>...) or frame,label (e.g. the mocap6 CMU labels)")
+    lg.add_argument("--graph", help="extend this graph instead of starting an empty one")
+    lg.add_argument("--label-fps", type=float, default=120.0,
+                    help="frame rate of frame,label files (default: %(default)s, the CMU recordings)")
+    lg.add_argument("--label-start", type=float, default=0.0,
+                    help="seconds into the labelled recording at which the pose files start (default: 0)")
+    lg.add_argument("--snippet", type=int, default=7, help="poses per motion snippet s (default: %(default)s)")
+    lg.add_argument("--min-move", type=float, default=0.02,
+                    help="metres a pose must move to become a vertex (default: %(default)s)")
+    lg.add_argument("--eps-sn", type=float, default=0.05,
+                    help="spatial neighbourhood eps_sn, metres, eq 6.6 (default: %(default)s)")
+    lg.add_argument("--eps-tn", type=int, default=25,
+                    help="temporal neighbourhood eps_tn, frames, eq 6.7 (default: %(default)s)")
+
+    rc = sub.add_parser("recognize", help="label the activities of every frame of a pose file",
+                        description="Activity recognition with a labelled motion graph (thesis 6.1.3): "
+                        "the label of the nearest training snippet within RELAX x eps_sn, else "
+                        "'unknown', smoothed by an HMM whose transitions come from the training labels. "
+                        "Writes OUT/labels.csv and, given true labels, a report and confusion matrix per stream.")
+    rc.add_argument("graph", help="labelled graph of torchmocap learn")
+    rc.add_argument("poses", help="pose file (.npz, .bvh, TUM poses.csv or sequence folder)")
+    rc.add_argument("--out", required=True, help="result folder")
+    rc.add_argument("--labels", help="true labels to score against (same formats as learn)")
+    rc.add_argument("--smoothing", choices=["hmm", "none"], default="hmm",
+                    help="temporal smoothing of the labels (default: %(default)s)")
+    rc.add_argument("--relax", type=float, default=2.0,
+                    help="unknown beyond RELAX x eps_sn from every training snippet (default: %(default)s; "
+                    "the thesis suggests 3)")
+    rc.add_argument("--label-fps", type=float, default=120.0, help="frame rate of frame,label files (default: %(default)s)")
+    rc.add_argument("--label-start", type=float, default=0.0, help="seconds into the labelled recording (default: 0)")
     return p
 
 
@@ -216,6 +258,19 @@ def main(argv: list[str] | None = None) -> int:
             if s.errors:
                 from .evaluate.metrics import ErrorSummary
                 print("joint error vs ground truth: " + ErrorSummary(**s.errors).line())
+        elif args.command == "learn":
+            g = api.learn_graph(args.poses, args.out, labels=args.labels, graph=args.graph, s=args.snippet,
+                                min_move=args.min_move, eps_sn=args.eps_sn, eps_tn=args.eps_tn,
+                                label_fps=args.label_fps, label_start=args.label_start)
+            ctn = sum(1 for _, _, e in g.g.edges(data=True) if e["kind"] == "ctn") // 2
+            print(f"wrote {args.out}: {len(g)} vertices from {len(g.sequences)} sequences, {ctn} CTN links")
+        elif args.command == "recognize":
+            acc = api.recognize(args.graph, args.poses, args.out, labels=args.labels, smoothing=args.smoothing,
+                                relax=args.relax, label_fps=args.label_fps, label_start=args.label_start)
+            print(f"wrote {Path(args.out) / 'labels.csv'}")
+            for s, a in acc.items():
+                if a is not None:
+                    print(f"stream {s}: frame accuracy {100 * a:.1f} % (report_{s}.md, confusion_{s}.png)")
         elif args.command == "mesh":
             api.export_mesh(args.poses, args.out, args.frame, args.scale)
             print(f"wrote {args.out}")

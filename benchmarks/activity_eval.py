@@ -1,0 +1,115 @@
+"""Activity recognition on the CMU exercise sessions with the mocap6 labels (thesis 6.2.3).
+
+Sessions 13_29, 13_30 (subject 13) and 14_14 (subject 14) of ../shared/data/cmu are
+retargeted to our body at 25 Hz (whole sessions; cached as native pose files), labelled from
+../shared/data/mocap6, and recognised with :class:`torchmocap.recognize.ActivityRecognizer`:
+
+  same subject    train 13_29          -> test 13_30
+  cross subject   train 13_29 + 13_30  -> test 14_14
+
+each on ground-truth joints and, with --tracked, on the BIHS-tracked output of synthetic
+scenes of the test session (3 circle cameras, 384x288, noise-free, started from the ground
+truth of the first frame).  Test frames of classes absent from training count as correct
+when they come out `unknown`.  Writes benchmarks/results/activity/{summary.md, summary.json,
+confusion_*.png}.
+
+Usage: python benchmarks/activity_eval.py [--tracked] [--smoothing hmm none] [--relax 2 3]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from torchmocap import api
+from torchmocap.io.labels import labels_at_rate, read_frame_labels
+from torchmocap.io.poses import PoseSequence, save_pose_sequence
+from torchmocap.motion.snippets import load_joint_track
+from torchmocap.recognize.activity import ActivityRecognizer
+from torchmocap.recognize.report import classification_report, plot_confusion
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data"
+OUT = Path(__file__).resolve().parent / "results" / "activity"
+FPS = 25.0
+SPLITS = {"same subject": (["13_29"], "13_30"), "cross subject": (["13_29", "13_30"], "14_14")}
+
+
+def ground_truth(session: str) -> Path:
+    """Native pose file of the whole session at 25 Hz (retargeted once, then cached)."""
+    path = OUT / "gt" / f"{session}.npz"
+    if not path.exists():
+        from torchmocap.sim.motion import mocap_motion
+        path.parent.mkdir(parents=True, exist_ok=True)
+        m = mocap_motion(DATA / "cmu" / f"{session}.amc", FPS)
+        save_pose_sequence(path, PoseSequence(m.poses, m.lengths, FPS))
+    return path
+
+
+def tracked(session: str, gt: Path) -> Path:
+    """BIHS-tracked poses of a synthetic scene of the whole session."""
+    scene = OUT / "scenes" / session
+    if not (scene / "scene.json").exists() or not json.loads((scene / "scene.json").read_text()).get("complete"):
+        api.make_scene(scene, source=DATA / "cmu" / f"{session}.amc", fps=FPS, dof_set="tracking",
+                       resume=True, sheet=False)
+    out = OUT / "tracked" / session
+    api.track_dataset(scene, out, preset="bihs", resume=True)
+    return out / "poses.npz"
+
+
+def labels(session: str, n: int) -> np.ndarray:
+    path = DATA / "mocap6" / f"{session}_labels.csv"
+    frames, lab = read_frame_labels(path)
+    return labels_at_rate(frames, lab, 120.0, FPS, n, path=path)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--tracked", action="store_true", help="also test on tracked synthetic scenes (slow)")
+    ap.add_argument("--smoothing", nargs="+", default=["hmm", "none"], choices=["hmm", "none"])
+    ap.add_argument("--relax", nargs="+", type=float, default=[2.0, 3.0],
+                    help="unknown thresholds in units of eps_sn (the recognizer's default is 2)")
+    args = ap.parse_args()
+    if not (DATA / "cmu" / "13_29.amc").exists() or not (DATA / "mocap6").exists():
+        sys.exit(f"{DATA}/cmu and {DATA}/mocap6 are needed for this experiment")
+    OUT.mkdir(parents=True, exist_ok=True)
+    tracks = {s: load_joint_track(ground_truth(s)) for s in ("13_29", "13_30", "14_14")}
+    truth = {s: labels(s, len(t)) for s, t in tracks.items()}
+    rows = []
+    for split, (train, test) in SPLITS.items():
+        inputs = {"ground truth": tracks[test]}
+        if args.tracked:
+            inputs["tracked"] = load_joint_track(tracked(test, ground_truth(test)))
+        for smoothing in args.smoothing:
+            for relax in args.relax:
+                rec = ActivityRecognizer(smoothing=smoothing, relax=relax).fit([tracks[s] for s in train],
+                                                                              [truth[s] for s in train])
+                for kind, track in inputs.items():
+                    pred = rec.predict(track)
+                    rep = classification_report(truth[test], pred, rec.classes_())
+                    tag = f"{split.replace(' ', '_')}_{kind.replace(' ', '_')}_{smoothing}_relax{relax:g}"
+                    desc = f"{split}: train {'+'.join(train)}, test {test} ({kind}), {smoothing}, relax {relax:g}"
+                    plot_confusion(OUT / f"confusion_{tag}.png", rep, desc)
+                    rows.append({"split": split, "train": train, "test": test, "input": kind, "relax": relax,
+                                 "smoothing": smoothing, "vertices": len(rec.graph_), **rep.summary()})
+                    print(f"{desc}: accuracy {100 * rep.accuracy:5.1f} %, known classes "
+                          f"{100 * rep.known_accuracy:5.1f} %, absent -> unknown {100 * rep.absent_as_unknown:5.1f} %",
+                          flush=True)
+                    (OUT / f"report_{tag}.md").write_text(rep.markdown(desc) + "\n")
+    lines = ["# Activity recognition, CMU sessions with mocap6 labels, 25 Hz", "",
+             "| split | train -> test | input | smoothing | relax | graph vertices | frame accuracy | "
+             "known-class accuracy | absent classes -> unknown |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        absent = "-" if r["absent_frames"] == 0 else f"{100 * r['absent_as_unknown']:.1f} %"
+        lines.append(f"| {r['split']} | {'+'.join(r['train'])} -> {r['test']} | {r['input']} | {r['smoothing']} | {r['relax']:g} | "
+                     f"{r['vertices']} | {100 * r['accuracy']:.1f} % | {100 * r['known_accuracy']:.1f} % | {absent} |")
+    (OUT / "summary.md").write_text("\n".join(lines) + "\n")
+    (OUT / "summary.json").write_text(json.dumps(rows, indent=2))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,149 @@
+"""Motion snippets, the exact snippet index and spatio-temporal neighbourhood graphs (thesis
+6.1.1) against obvious references."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from _activities import activity_poses, labelled_track
+
+from torchmocap.body import BodyModel
+from torchmocap.errors import FormatError, InputError
+from torchmocap.motion.graph import GraphSettings, MotionGraph, load_graph
+from torchmocap.motion.index import SnippetIndex, brute_force_distances
+from torchmocap.motion.snippets import (JointTrack, load_joint_track, moving_frames, pelvis_offsets,
+                                        pelvis_rotations, snippet_distance, track_snippets)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return BodyModel()
+
+
+def test_pelvis_frames_from_joints_equal_the_kinematics(model):
+    g = torch.Generator().manual_seed(0)
+    poses = torch.zeros(20, 87, dtype=torch.float64)
+    poses[:, :3] = torch.randn(20, 3, generator=g, dtype=torch.float64)
+    poses[:, 3:6] = (torch.rand(20, 3, generator=g, dtype=torch.float64) - 0.5) * 2 * torch.pi
+    poses[:, 6:] = (torch.rand(20, 81, generator=g, dtype=torch.float64) - 0.5) * 0.6
+    kin = model(poses)
+    R = pelvis_rotations(kin.translations.numpy(), pelvis_offsets(model))
+    assert np.allclose(R, kin.rotations[:, 0].numpy(), atol=1e-9)
+
+
+def test_snippets_ignore_where_and_which_way_the_motion_happens(model):
+    a = JointTrack.from_poses(model, activity_poses(model, "wave", 60), 25.0)
+    b = JointTrack.from_poses(model, activity_poses(model, "wave", 60, heading=2.0, position=(1.5, -0.7)), 25.0)
+    _, sa, _ = track_snippets(a)
+    _, sb, _ = track_snippets(b)
+    assert sa.shape == sb.shape and sa.shape[1] == 7 * 28 * 3
+    assert np.abs(sa - sb).max() < 1e-5
+
+
+def test_moving_frames_drop_poses_that_moved_less_than_2_cm():
+    rng = np.random.default_rng(1)
+    base = rng.normal(size=(28, 3))
+    steps = np.array([0.0, 0.005, 0.012, 0.021, 0.03, 0.045, 0.045, 0.07])   # mean displacement (m)
+    pos = np.stack([base + np.array([d, 0, 0]) for d in steps])
+    assert moving_frames(pos).tolist() == [0, 3, 5, 7]       # 0.021 >= 0.02 from 0; 0.045 - 0.021; ...
+
+
+def test_index_is_exact_against_brute_force_while_growing():
+    rng = np.random.default_rng(2)
+    X = np.cumsum(rng.normal(0, 0.01, (900, 84)), 0)
+    ix = SnippetIndex(84, min_buffer=100, rebuild_fraction=0.2)
+    for chunk in np.array_split(X, 9):               # grows through several rebuilds
+        ix.add(chunk)
+        n = len(ix)
+        q = X[rng.integers(0, n, 5)] + rng.normal(0, 0.01, (5, 84))
+        ref = brute_force_distances(q, X[:n])
+        d, i = ix.kneighbors(q, k=7)
+        assert np.allclose(d, np.sort(ref, 1)[:, :7])
+        assert np.allclose(ref[np.arange(5)[:, None], i], d)
+        r = float(np.median(ref[0]))
+        idx, dist = ix.radius(q[0], r)
+        assert sorted(idx.tolist()) == np.nonzero(ref[0] <= r)[0].tolist()
+        assert np.allclose(dist, np.sort(ref[0][ref[0] <= r]))
+    assert ix._n_tree < len(ix) or ix._n_tree == len(ix)
+    assert abs(brute_force_distances(X[:1], X[1:2])[0, 0] - snippet_distance(X[0], X[1])) < 1e-12
+
+
+def test_graph_links_repetitions_as_common_temporal_neighbours(model):
+    st = GraphSettings()
+    g = MotionGraph(st)
+    a, _ = labelled_track(model, [("wave", 6.0, 0.0)], name="a")
+    b, _ = labelled_track(model, [("wave", 6.0, 1.0)], heading=1.0, name="b")
+    va = g.add_track(a)
+    vb = g.add_track(b)
+    atn = [(u, w) for u, w, e in g.g.edges(data=True) if e["kind"] == "atn"]
+    assert len(atn) == len(va) - 1 + len(vb) - 1
+    ctn = [(u, w) for u, w, e in g.g.edges(data=True) if e["kind"] == "ctn"]
+    assert ctn and all(g.g.has_edge(w, u) for u, w in ctn)               # both directions
+    data = g.index.data
+
+    def is_ctn(u, w):           # w is a CTN of u by eqs 6.8-6.10, checked by brute force
+        nu, nw = g.g.nodes[u], g.g.nodes[w]
+        if nu["seq"] == nw["seq"] and abs(nu["frame"] - nw["frame"]) <= st.eps_tn:
+            return False                                                              # (6.9)
+        d = snippet_distance(data[u], data[w])
+        same = [k for k in g.g.nodes if g.g.nodes[k]["seq"] == nw["seq"]
+                and abs(g.g.nodes[k]["frame"] - nw["frame"]) <= st.eps_tn]
+        return d <= st.eps_sn and all(d <= snippet_distance(data[u], data[k]) + 1e-9 for k in same)
+
+    assert all(is_ctn(u, w) or is_ctn(w, u) for u, w in ctn)       # every CTN edge is one
+    rng = np.random.default_rng(0)
+    for u in rng.choice(vb, 12, replace=False):     # the CTNs of the last sequence's vertices
+        assert all(g.g.has_edge(int(u), w) for w in g.g.nodes if w != u and is_ctn(int(u), w))
+    # the periodic wave repeats inside each sequence too: some CTNs join a sequence to itself
+    assert {(g.g.nodes[u]["seq"], g.g.nodes[w]["seq"]) for u, w in ctn} >= {(0, 1), (0, 0)}
+    assert g.successors(va[0], 3) == va[1:4]
+
+
+def test_graph_incremental_insertion_matches_its_definition(model):
+    g = MotionGraph()
+    t, _ = labelled_track(model, [("step", 8.0, 0.0)])
+    kept, snips, _ = track_snippets(t)
+    seq = g.new_sequence("online")
+    for i, f in enumerate(kept):
+        v = g.add_vertex(snips[i], t.positions[f], seq, int(f), {"label": "step"})
+        expect = set(g.common_temporal_neighbours(v))
+        assert {w for w in g.g.succ[v] if g.g.edges[v, w]["kind"] == "ctn"} == expect
+    assert len(g) == len(kept) and g.g.number_of_edges() > len(kept) - 1
+
+
+def test_graph_save_load_round_trip_and_corrupt_files(model, tmp_path):
+    g = MotionGraph()
+    t, lab = labelled_track(model, [("step", 3.0, 0.0), ("wave", 3.0, 0.0)])
+    g.add_track(t, {"label": lab})
+    path = tmp_path / "g.npz"
+    g.save(path)
+    h = load_graph(path)
+    assert len(h) == len(g) and set(h.g.edges) == set(g.g.edges)
+    assert np.allclose(h.index.data, g.index.data.astype(np.float32))
+    assert h.labels_of(range(len(h)), "label") == g.labels_of(range(len(g)), "label")
+    assert h.settings == g.settings and h.sequence_fps == [25.0]
+    (tmp_path / "bad.npz").write_bytes(b"not a graph")
+    with pytest.raises(FormatError, match="bad.npz"):
+        load_graph(tmp_path / "bad.npz")
+    d = dict(np.load(path))
+    d["edges"] = d["edges"] + len(g)
+    np.savez(tmp_path / "edges.npz", **d)
+    with pytest.raises(FormatError, match="missing vertices"):
+        load_graph(tmp_path / "edges.npz")
+
+
+def test_joint_tracks_read_our_pose_bvh_and_csv_files(model, tmp_path):
+    from torchmocap.io.poses import PoseSequence, export_bvh, export_kitchen_csv, save_pose_sequence
+    poses = activity_poses(model, "step", 30)
+    save_pose_sequence(tmp_path / "p.npz", PoseSequence(poses, model.lengths, 25.0))
+    export_bvh(tmp_path / "p.bvh", model, poses, 25.0)
+    export_kitchen_csv(tmp_path / "p.csv", model, poses, 25.0)
+    ref = load_joint_track(tmp_path / "p.npz").positions
+    for f in ("p.bvh", "p.csv"):
+        t = load_joint_track(tmp_path / f)
+        assert abs(t.fps - 25.0) < 1e-6
+        assert np.abs(t.positions - ref).max() < 2e-4, f            # written with 0.01 mm / 1e-6 cm
+    with pytest.raises(InputError, match="unknown pose file type"):
+        load_joint_track(tmp_path / "p.txt") if (tmp_path / "p.txt").write_text("x") else None
+    with pytest.raises(InputError, match="non-finite"):
+        JointTrack(np.full((3, 28, 3), np.nan), 25.0, "nan track")

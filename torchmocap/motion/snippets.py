@@ -1,0 +1,171 @@
+"""Motion snippets (thesis 6.1.1, eqs 6.1-6.5): short joint-position histories in the pelvis
+frame of their newest pose.
+
+Everything here works on joint tracks, ``positions (T, 28, 3)`` of the 28 part origins in world
+metres, whatever the source (our pose files through forward kinematics, our BVH, TUM-kitchen
+CSV).  The pelvis frame H_BEC of every pose is recovered from the joints themselves: BEC's
+children ULW, OSL and OSR sit at fixed offsets in the pelvis frame, so the rotation that maps
+those offsets onto the observed vectors (Kabsch) is R_BEC, exactly for our skeleton and as a
+best fit for others.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..body import BodyModel
+from ..errors import FormatError, InputError
+
+#: the 28 part origins a snippet holds, in the order of the body tables
+N_JOINTS = 28
+#: children of the pelvis whose offsets fix its orientation
+FRAME_JOINTS = ("ULW", "OSL", "OSR")
+
+
+@dataclass(frozen=True)
+class JointTrack:
+    """A sequence of poses as joint positions: ``positions (T, 28, 3)`` world metres of the part
+    origins (body-table order), the frame rate and a name for messages."""
+
+    positions: np.ndarray
+    fps: float
+    name: str = "<track>"
+
+    def __post_init__(self):
+        p = np.asarray(self.positions)
+        if p.ndim != 3 or p.shape[1:] != (N_JOINTS, 3):
+            raise InputError(f"{self.name}: joint positions must be (T, {N_JOINTS}, 3), got {p.shape}")
+        if len(p) == 0:
+            raise InputError(f"{self.name}: no frames")
+        if not np.isfinite(p).all():
+            raise InputError(f"{self.name}: non-finite joint position in frame "
+                             f"{int(np.argwhere(~np.isfinite(p))[0, 0])}")
+        if not self.fps > 0:
+            raise InputError(f"{self.name}: frame rate must be positive, got {self.fps}")
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    @staticmethod
+    def from_poses(model: BodyModel, poses: torch.Tensor, fps: float, name: str = "<poses>") -> "JointTrack":
+        """Part origins of ``poses (T, 87)`` posed on ``model``."""
+        with torch.no_grad():
+            pos = model(poses.double()).translations.numpy()
+        return JointTrack(pos, float(fps), name)
+
+
+def load_joint_track(path: str | Path, model: BodyModel | None = None) -> JointTrack:
+    """A joint track from a native pose file (``.npz``, posed on its own body or on ``model``),
+    one of our BVH files (``.bvh``, joints named after our body parts) or a TUM-kitchen
+    ``poses.csv`` (or a sequence folder holding one).  Raises :class:`FormatError` naming the
+    file when its joints are not ours."""
+    from ..io._text import Y_UP_TO_Z_UP
+    from ..io.bvh import read_bvh
+    from ..io.kitchen import read_kitchen_poses
+    from ..io.poses import load_pose_sequence
+
+    path = Path(path)
+    names = list(BodyModel().tables.part_names) if model is None else list(model.tables.part_names)
+    if path.is_dir():
+        path = path / "poses.csv"
+    suffix = path.suffix.lower()
+    if not path.exists():
+        raise FileNotFoundError(f"pose file {path} not found")
+    if suffix == ".npz":
+        seq = load_pose_sequence(path)
+        return JointTrack.from_poses(model or seq.model(), seq.poses, seq.fps, str(path))
+    if suffix == ".bvh":
+        m = read_bvh(path)
+        missing = [n for n in names if n not in m.names]
+        if missing:
+            raise FormatError(path, f"BVH joints {missing[:4]}... are not torchmocap body parts; "
+                              "retarget foreign skeletons first (torchmocap retarget)")
+        pos = m.positions(0.01) @ Y_UP_TO_Z_UP.T                     # our BVH files are in cm, y up
+        return JointTrack(pos[:, [m.names.index(n) for n in names]], 1.0 / m.frame_time, str(path))
+    if suffix == ".csv":
+        k = read_kitchen_poses(path)
+        missing = [n for n in names if n not in k.joint_names]
+        if missing:
+            raise FormatError(path, f"columns for the body parts {missing[:4]} are missing")
+        dt = np.diff(k.time)
+        fps = 1.0 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else 25.0
+        return JointTrack(k.positions[:, [k.joint_names.index(n) for n in names]], fps, str(path))
+    raise InputError(f"{path}: unknown pose file type (expected .npz, .bvh, .csv or a sequence folder)")
+
+
+def pelvis_offsets(model: BodyModel | None = None) -> np.ndarray:
+    """``(3, 3)`` offsets (rows ULW, OSL, OSR) of the pelvis's children in the pelvis frame."""
+    model = model or BodyModel()
+    with torch.no_grad():
+        k = model(torch.zeros(1, model.full_dim, dtype=torch.float64))
+    names = list(model.tables.part_names)
+    R0, o0 = k.rotations[0, 0].numpy(), k.translations[0, 0].numpy()
+    return np.stack([R0.T @ (k.translations[0, names.index(n)].numpy() - o0) for n in FRAME_JOINTS])
+
+
+def pelvis_rotations(positions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """``(T, 3, 3)`` pelvis rotations R_BEC (pelvis axes as columns, in world coordinates) that
+    best map ``offsets (3, 3)`` onto the observed child vectors of ``positions (T, 28, 3)``
+    (Kabsch, proper rotations only)."""
+    idx = [1, 10, 14]                                   # ULW, OSL, OSR in body-table order
+    v = positions[:, idx] - positions[:, :1]            # (T, 3, 3) observed, rows = children
+    H = np.einsum("ka,tkb->tab", offsets, v)            # sum_k offset_k v_k^T
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.einsum("tab,tbc->tac", U, Vt)))
+    D = np.ones((len(v), 3))
+    D[:, 2] = d
+    return np.einsum("tba,tb,tcb->tac", Vt, D, U)       # R = V diag(1,1,d) U^T
+
+
+def moving_frames(positions: np.ndarray, min_move: float = 0.02) -> np.ndarray:
+    """Indices of the frames kept for snippets: the first, then every frame whose mean joint
+    distance to the last kept frame is at least ``min_move`` metres (thesis 6.1.1: poses that
+    moved less than 2 cm are dropped, which also roughly normalises the speed)."""
+    keep = [0]
+    last = positions[0]
+    for t in range(1, len(positions)):
+        if np.linalg.norm(positions[t] - last, axis=-1).mean() >= min_move:
+            keep.append(t)
+            last = positions[t]
+    return np.array(keep, dtype=np.int64)
+
+
+def snippet(history: np.ndarray, rotation: np.ndarray, s: int) -> np.ndarray:
+    """Eqs 6.1-6.4: ``(s * 28 * 3,)`` float32 joint positions of the last ``s`` poses of
+    ``history (n, 28, 3)`` (oldest first; padded with the oldest when n < s) relative to the
+    pelvis frame (``rotation (3, 3)``, origin the pelvis joint) of the newest pose."""
+    if len(history) >= s:
+        h = history[-s:]
+    else:
+        h = np.concatenate([np.repeat(history[:1], s - len(history), 0), history])
+    rel = (h - history[-1, 0]) @ rotation              # R^T (p - o) for every joint (row vectors)
+    return rel.reshape(-1).astype(np.float32)
+
+
+def track_snippets(track: JointTrack, s: int = 7, min_move: float = 0.02,
+                   offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Snippets of a whole track.
+
+    Returns ``kept (K,)`` the frames kept by :func:`moving_frames`, ``vertex_snippets (K, d)``
+    the snippet of every kept frame over the kept history, and ``frame_vertex (T,)`` for every
+    frame the index into ``kept`` of the last kept frame at or before it (the snippet that
+    describes its motion)."""
+    if s < 1:
+        raise InputError(f"snippet length s must be >= 1, got {s}")
+    pos = np.asarray(track.positions, dtype=np.float64)
+    kept = moving_frames(pos, min_move)
+    R = pelvis_rotations(pos[kept], pelvis_offsets() if offsets is None else offsets)
+    hist = pos[kept]
+    snips = np.stack([snippet(hist[max(0, i - s + 1):i + 1], R[i], s) for i in range(len(kept))])
+    frame_vertex = np.searchsorted(kept, np.arange(len(pos)), side="right") - 1
+    return kept, snips, frame_vertex
+
+
+def snippet_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Eq 6.5: the mean Euclidean distance (m) between corresponding joints of two snippets
+    (flat ``(s * 28 * 3,)`` vectors).  The obvious reference of the fast index metric."""
+    d = (np.asarray(a, np.float64) - np.asarray(b, np.float64)).reshape(-1, 3)
+    return float(np.linalg.norm(d, axis=1).mean())
