@@ -8,8 +8,9 @@ retargeted to our body at 25 Hz (whole sessions; cached as native pose files), l
   cross subject   train 13_29 + 13_30  -> test 14_14
 
 each on ground-truth joints and, with --tracked, on the BIHS-tracked output of synthetic
-scenes of the test session (3 circle cameras, 384x288, noise-free, started from the ground
-truth of the first frame).  Test frames of classes absent from training count as correct
+scenes of the sessions (3 circle cameras, 384x288, noise-free, started from the ground truth of
+the first frame): trained on the tracked training sessions and tested on the tracked test
+session (the self-training setting: models learned from the tracker's own output).  Test frames of classes absent from training count as correct
 when they come out `unknown`.  Writes benchmarks/results/activity/{summary.md, summary.json,
 confusion_*.png}.
 
@@ -49,7 +50,7 @@ def ground_truth(session: str) -> Path:
     return path
 
 
-def tracked(session: str, gt: Path) -> Path:
+def tracked(session: str) -> Path:
     """BIHS-tracked poses of a synthetic scene of the whole session."""
     scene = OUT / "scenes" / session
     if not (scene / "scene.json").exists() or not json.loads((scene / "scene.json").read_text()).get("complete"):
@@ -79,15 +80,16 @@ def main() -> None:
     tracks = {s: load_joint_track(ground_truth(s)) for s in ("13_29", "13_30", "14_14")}
     truth = {s: labels(s, len(t)) for s, t in tracks.items()}
     rows = []
+    sources = {"ground truth": tracks}
+    if args.tracked:
+        sources["tracked"] = {s: load_joint_track(tracked(s)) for s in tracks}
     for split, (train, test) in SPLITS.items():
-        inputs = {"ground truth": tracks[test]}
-        if args.tracked:
-            inputs["tracked"] = load_joint_track(tracked(test, ground_truth(test)))
         for smoothing in args.smoothing:
             for relax in args.relax:
-                rec = ActivityRecognizer(smoothing=smoothing, relax=relax).fit([tracks[s] for s in train],
-                                                                              [truth[s] for s in train])
-                for kind, track in inputs.items():
+                for kind, src in sources.items():
+                    rec = ActivityRecognizer(smoothing=smoothing, relax=relax).fit([src[s] for s in train],
+                                                                                  [truth[s] for s in train])
+                    track = src[test]
                     pred = rec.predict(track)
                     rep = classification_report(truth[test], pred, rec.classes_())
                     tag = f"{split.replace(' ', '_')}_{kind.replace(' ', '_')}_{smoothing}_relax{relax:g}"

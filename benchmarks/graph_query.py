@@ -60,6 +60,7 @@ def augmented(base: np.ndarray, n: int, rng) -> np.ndarray:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", nargs="+", type=int, default=[10_000, 100_000])
+    ap.add_argument("--pivots", type=int, default=40, help="pivot snippets of the index (default: %(default)s)")
     args = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(0)
@@ -70,7 +71,7 @@ def main() -> None:
     rows = []
     for n in args.sizes:
         X = augmented(train, n, rng)
-        ix = SnippetIndex(X.shape[1])
+        ix = SnippetIndex(X.shape[1], pivots=args.pivots)
         t0 = time.perf_counter()
         ix.add(X, rebuild=False)
         ix.rebuild()
@@ -93,7 +94,7 @@ def main() -> None:
                "store_mb": ix.data.nbytes / 2 ** 20}
         rows.append(row)
         print(json.dumps(row), flush=True)
-    lines = ["# Snippet index: exact eq 6.5 queries (ball tree + brute-force buffer)", "",
+    lines = ["# Snippet index: exact eq 6.5 queries (pivot table in a KD-tree + brute-force buffer)", "",
              f"{len(base)} real snippets from {', '.join(p.stem for p in sorted(GT.glob('*.npz')))} "
              "(25 Hz, s = 7), multiplied up by body size, mirroring and 1 cm noise", "",
              "| vertices | build (s) | 1-NN query median (ms) | p90 (ms) | 5 cm radius query (ms) | "

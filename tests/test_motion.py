@@ -147,3 +147,55 @@ def test_joint_tracks_read_our_pose_bvh_and_csv_files(model, tmp_path):
         load_joint_track(tmp_path / "p.txt") if (tmp_path / "p.txt").write_text("x") else None
     with pytest.raises(InputError, match="non-finite"):
         JointTrack(np.full((3, 28, 3), np.nan), 25.0, "nan track")
+
+
+def _rigid(model, poses, heading, shift):
+    """The same poses turned about the vertical by ``heading`` and moved by ``shift``."""
+    from torchmocap.body.rotations import euler_to_matrix, matrix_to_euler
+    B = model(torch.zeros(1, 87, dtype=torch.float64)).rotations[0, 0]
+    Rz = euler_to_matrix(torch.tensor([0.0, 0.0, heading], dtype=torch.float64))
+    out = poses.clone()
+    out[:, :3] = poses[:, :3] @ Rz.T + torch.tensor(shift, dtype=torch.float64)
+    E = euler_to_matrix(poses[:, 3:6])
+    out[:, 3:6] = matrix_to_euler(B.T @ Rz @ B @ E)             # world R = B E  ->  Rz B E
+    return out
+
+
+def test_predictions_are_aligned_by_eq_6_11(model):
+    from torchmocap.motion.predict import MotionPredictor
+    poses = activity_poses(model, "step", 50)
+    g = MotionGraph()
+    g.add_track(JointTrack.from_poses(model, poses, 25.0))
+    p = MotionPredictor(g, model, 25.0, learn=False)
+    i, succ = 5, g.successors(5, 3)
+    fi, fp = g.g.nodes[i]["frame"], g.g.nodes[succ[-1]]["frame"]
+    assert torch.allclose(p.align(poses[fi], i, succ[-1]), poses[fp], atol=1e-9)     # no motion to undo
+    moved = _rigid(model, poses, 1.1, [0.7, -0.4, 0.0])
+    aligned = p.align(moved[fi], i, succ[-1])
+    assert torch.allclose(model(aligned[None]).translations, model(moved[fp:fp + 1]).translations, atol=1e-9)
+
+
+def test_predictor_matches_known_motion_and_learns_new_motion(model):
+    from torchmocap.motion.predict import MotionPredictor
+    step = activity_poses(model, "step", 75)
+    g = MotionGraph()
+    g.add_track(JointTrack.from_poses(model, step, 25.0))
+    p = MotionPredictor(g, model, 25.0, learn=True)
+    for f in range(10):                                 # follow the known motion
+        p.observe(f, step[f], "uninformed")
+    poses, src = p.predict(step[9])
+    assert len(poses) > 0 and len(src) == len(poses)
+    n0 = len(g)
+    wave = activity_poses(model, "wave", 100)
+    for f in range(100):                                # a new motion: uninformed frames are learned
+        p.observe(10 + f, wave[f], "uninformed")
+    assert len(g) > n0                                   # committed after the 2 s delay ...
+    waiting = len(p._pending)
+    assert 0 < waiting
+    p.finish()                                           # ... and the rest at the end
+    assert len(g) > n0 and not p._pending
+    new = [v for v in g.g.nodes if g.g.nodes[v]["seq"] == p.seq]
+    assert all(g.g.has_edge(a, b) for a, b in zip(new, new[1:]))          # chained by ATN edges
+    still = [np.zeros((20, 30), bool)]
+    moved = [np.pad(np.ones((5, 5), bool), ((0, 15), (0, 25)))]
+    assert p.is_still(still, still) and not p.is_still(moved, still)

@@ -344,3 +344,19 @@ def test_converges_from_a_half_metre_pelvis_offset(scene, model, space):
     tr.start(x0)
     r = tr.track(0, sc.foreground(0), refine=3)
     assert float((r.pose[:3] - sc.poses[0, :3]).norm()) < 0.05
+
+
+def test_informed_tracking_learns_then_predicts(scene, tmp_path):
+    """--learn grows a graph from uninformed frames; --graph then tracks the same motion mostly
+    informed, with far fewer evaluations; --resume is refused for informed runs."""
+    learn = track(scene, tmp_path / "learn", TrackOptions(learn=True), progress=False)
+    assert set(learn.modes) <= {"uninformed", "informed", "still"}
+    graph = tmp_path / "learn" / "motion_graph.npz"
+    assert graph.exists()
+    inf = track(scene, tmp_path / "inf", TrackOptions(graph=str(graph)), progress=False)
+    assert inf.modes["informed"]["share"] > 0.5
+    assert inf.modes["informed"]["evaluations_per_frame"] < 0.3 * learn.modes["uninformed"]["evaluations_per_frame"]
+    assert inf.errors["mean"] < 40
+    assert "mode" in (tmp_path / "inf" / "stats.csv").read_text().splitlines()[0]
+    with pytest.raises(InputError, match="resume is not supported"):
+        track(scene, tmp_path / "inf", TrackOptions(graph=str(graph)), resume=True, progress=False)

@@ -153,6 +153,18 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
+    t.add_argument("--graph", help="motion graph (torchmocap learn, or motion_graph.npz of a --learn run) "
+                   "for informed prediction (thesis Alg 6.1): frames whose motion it knows start from its "
+                   "predictions and use a quarter of the particles and variance; frames without motion a sixth")
+    t.add_argument("--learn", action="store_true",
+                   help="grow the motion graph (--graph, or an empty one) from the uninformed frames while "
+                   "tracking and write it to OUT/motion_graph.npz")
+    t.add_argument("--match-radius", type=float,
+                   help="metres within which a graph vertex matches the recent motion (default: the "
+                   "graph's eps_sn, 0.05 as in the thesis)")
+    t.add_argument("--low-variance", action="store_true",
+                   help="track every frame with the low-variance sampler of informed frames, without "
+                   "predictions (the thesis's control experiment)")
 
     lg = sub.add_parser("learn", help="build or extend a motion graph from tracked pose files",
                         description="Learn a spatio-temporal neighbourhood graph (thesis 6.1.1) from "
@@ -250,11 +262,16 @@ def main(argv: list[str] | None = None) -> int:
                                   dof_set=args.dof_set, init=args.init, body=args.body, scale=args.scale,
                                   frames=args.frames, fps=args.fps, seed=args.seed, estimate=args.estimate,
                                   particles_scale=args.particles_scale, smooth=args.smooth,
-                                  overlay=args.overlay, resume=args.resume, backend=args.backend)
+                                  overlay=args.overlay, resume=args.resume, backend=args.backend,
+                                  graph=args.graph, learn=args.learn, low_variance=args.low_variance,
+                                  match_radius=args.match_radius)
             print(f"tracked {s.frames} frames into {s.out}"
                   + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
                   + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "
                   f"particle evaluations/frame, {s.flagged} flagged frames")
+            if s.modes and (args.graph or args.learn):
+                print("modes: " + ", ".join(f"{m} {100 * v['share']:.1f} % of frames at "
+                                            f"{v['seconds_per_frame_mean']:.3f} s/frame" for m, v in s.modes.items()))
             if s.errors:
                 from .evaluate.metrics import ErrorSummary
                 print("joint error vs ground truth: " + ErrorSummary(**s.errors).line())

@@ -58,7 +58,8 @@ class MotionGraph:
         self.settings = settings or GraphSettings()
         self.g = nx.DiGraph()
         self.index = SnippetIndex(self.settings.dim)
-        self._pos = np.empty((0, N_JOINTS, 3), np.float32)         # capacity-doubling buffer
+        self._pos = np.empty((0, N_JOINTS, 3), np.float32)         # capacity-doubling buffers
+        self._poses = np.empty((0, 87))                             # full poses (NaN: unknown)
         self.sequences: list[str] = []                               # sequence names by id
         self.sequence_fps: list[float] = []                          # their frame rates
         self._last: dict[int, int] = {}                              # sequence id -> its newest vertex
@@ -71,14 +72,21 @@ class MotionGraph:
         """``(V, 28, 3)`` float32 world joint positions of every vertex's pose."""
         return self._pos[:len(self.index)]
 
-    def _store(self, positions: np.ndarray) -> None:
-        """Keep the joints of the vertices just added to the index (the last len(positions))."""
-        n = len(self.index)
+    @property
+    def poses(self) -> np.ndarray:
+        """``(V, 87)`` full poses of the vertices (rows of NaN where the source had none)."""
+        return self._poses[:len(self.index)]
+
+    def _store(self, positions: np.ndarray, poses: np.ndarray | None) -> None:
+        """Keep joints and poses of the vertices just added to the index (the last m)."""
+        n, m = len(self.index), len(positions)
         if n > len(self._pos):
-            buf = np.empty((max(n, 2 * len(self._pos), 64), N_JOINTS, 3), np.float32)
-            buf[:n - len(positions)] = self._pos[:n - len(positions)]
-            self._pos = buf
-        self._pos[n - len(positions):n] = positions
+            cap = max(n, 2 * len(self._pos), 64)
+            pos, full = np.empty((cap, N_JOINTS, 3), np.float32), np.empty((cap, 87))
+            pos[:n - m], full[:n - m] = self._pos[:n - m], self._poses[:n - m]
+            self._pos, self._poses = pos, full
+        self._pos[n - m:n] = positions
+        self._poses[n - m:n] = np.nan if poses is None else poses
 
     # -- construction -----------------------------------------------------------------------
     def new_sequence(self, name: str, fps: float = 25.0) -> int:
@@ -88,24 +96,24 @@ class MotionGraph:
         return len(self.sequences) - 1
 
     def add_vertex(self, snippet: np.ndarray, positions: np.ndarray, seq: int, frame: int,
-                   labels: dict[str, str] | None = None, predecessor: int | None = -1) -> int:
+                   labels: dict[str, str] | None = None, predecessor: int | None = -1,
+                   pose: np.ndarray | None = None) -> int:
         """Insert one vertex and its edges; returns its id.
 
         predecessor: the vertex the new one follows (ATN edge); ``-1`` = the newest vertex of
-        ``seq``; ``None`` = none (e.g. the first vertex after a gap)."""
-        if not 0 <= seq < len(self.sequences):
-            raise InputError(f"unknown sequence id {seq}; call new_sequence() first")
-        v = self._insert(np.asarray(snippet)[None], np.asarray(positions)[None], seq, [frame],
-                         [labels], predecessor)[0]
+        ``seq``; ``None`` = none (e.g. the first vertex after a gap).  pose: its ``(87,)`` full
+        pose (needed for predictions)."""
+        v = self._insert(np.asarray(snippet)[None], np.asarray(positions)[None], seq, [frame], [labels],
+                         predecessor, None if pose is None else np.asarray(pose)[None])[0]
         self._link_ctns([v])
         return v
 
-    def _insert(self, snippets, positions, seq, frames, labels, predecessor) -> list[int]:
+    def _insert(self, snippets, positions, seq, frames, labels, predecessor, poses) -> list[int]:
         """Vertices and their ATN chain, without CTN edges."""
         if not 0 <= seq < len(self.sequences):
             raise InputError(f"unknown sequence id {seq}; call new_sequence() first")
         ids = [int(v) for v in self.index.add(snippets, rebuild=len(snippets) == 1)]
-        self._store(np.asarray(positions, np.float32))
+        self._store(np.asarray(positions, np.float32), poses)
         prev = self._last.get(seq) if predecessor == -1 else predecessor
         for v, f, lab in zip(ids, frames, labels):
             self.g.add_node(v, seq=int(seq), frame=int(f), labels=dict(lab or {}))
@@ -135,7 +143,8 @@ class MotionGraph:
         kept, snips, _ = track_snippets(track, st.s, st.min_move)
         seq = self.new_sequence(name or track.name, track.fps)
         labs = [{s: str(v[f]) for s, v in labels.items()} if labels else None for f in kept]
-        ids = self._insert(snips, np.asarray(track.positions)[kept], seq, kept.tolist(), labs, None)
+        ids = self._insert(snips, np.asarray(track.positions)[kept], seq, kept.tolist(), labs, None,
+                           None if track.poses is None else np.asarray(track.poses)[kept])
         self.index.rebuild()
         self._link_ctns(ids)
         return ids
@@ -184,6 +193,7 @@ class MotionGraph:
         edges = [(u, w, 0 if e["kind"] == "atn" else 1) for u, w, e in self.g.edges(data=True)]
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez_compressed(tmp, snippets=self.index.data.astype(np.float32), positions=self.positions,
+                            poses=self.poses,
                             seq=np.array([self.g.nodes[v]["seq"] for v in nodes], np.int64),
                             frame=np.array([self.g.nodes[v]["frame"] for v in nodes], np.int64),
                             edges=np.array(edges, np.int64).reshape(-1, 3), meta=np.array(json.dumps(meta)))
@@ -199,7 +209,8 @@ def load_graph(path: str | Path) -> MotionGraph:
     try:
         d = np.load(path, allow_pickle=False)
         meta = json.loads(str(d["meta"]))
-        snippets, positions, seq, frame, edges = (d[k] for k in ("snippets", "positions", "seq", "frame", "edges"))
+        snippets, positions, poses, seq, frame, edges = (d[k] for k in ("snippets", "positions", "poses", "seq",
+                                                                      "frame", "edges"))
     except (OSError, ValueError, KeyError, json.JSONDecodeError) as e:
         raise FormatError(path, f"not a torchmocap motion graph ({type(e).__name__}: {e})") from None
     if meta.get("format") != FORMAT:
@@ -210,6 +221,7 @@ def load_graph(path: str | Path) -> MotionGraph:
         raise FormatError(path, f"bad settings: {e}") from None
     V = len(seq)
     if (snippets.shape != (V, settings.dim) or positions.shape != (V, N_JOINTS, 3) or len(frame) != V
+            or poses.shape != (V, 87)
             or len(meta["labels"]) != V or (len(edges) and (edges[:, :2].min() < 0 or edges[:, :2].max() >= V))
             or (V and (seq.min() < 0 or seq.max() >= len(meta["sequences"])))):
         raise FormatError(path, "arrays of the graph disagree in size or refer to missing vertices")
@@ -220,7 +232,7 @@ def load_graph(path: str | Path) -> MotionGraph:
     g.sequence_fps = [float(f) for f in meta.get("sequence_fps", [25.0] * len(g.sequences))]
     g.index.add(snippets, rebuild=False)
     g.index.rebuild()
-    g._store(positions.astype(np.float32))
+    g._store(positions.astype(np.float32), poses)
     for v in range(V):
         g.g.add_node(v, seq=int(seq[v]), frame=int(frame[v]), labels=dict(meta["labels"][v]))
     for u, w, kind in edges:

@@ -28,11 +28,13 @@ FRAME_JOINTS = ("ULW", "OSL", "OSR")
 @dataclass(frozen=True)
 class JointTrack:
     """A sequence of poses as joint positions: ``positions (T, 28, 3)`` world metres of the part
-    origins (body-table order), the frame rate and a name for messages."""
+    origins (body-table order), the frame rate, a name for messages and, when the source has
+    them, the full poses ``(T, 87)`` (motion graphs that predict poses need them)."""
 
     positions: np.ndarray
     fps: float
     name: str = "<track>"
+    poses: np.ndarray | None = None
 
     def __post_init__(self):
         p = np.asarray(self.positions)
@@ -45,6 +47,8 @@ class JointTrack:
                              f"{int(np.argwhere(~np.isfinite(p))[0, 0])}")
         if not self.fps > 0:
             raise InputError(f"{self.name}: frame rate must be positive, got {self.fps}")
+        if self.poses is not None and np.shape(self.poses) != (len(p), 87):
+            raise InputError(f"{self.name}: poses must be ({len(p)}, 87), got {np.shape(self.poses)}")
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -54,7 +58,7 @@ class JointTrack:
         """Part origins of ``poses (T, 87)`` posed on ``model``."""
         with torch.no_grad():
             pos = model(poses.double()).translations.numpy()
-        return JointTrack(pos, float(fps), name)
+        return JointTrack(pos, float(fps), name, poses.detach().double().numpy())
 
 
 def load_joint_track(path: str | Path, model: BodyModel | None = None) -> JointTrack:

@@ -70,13 +70,19 @@ class SamplerConfig:
         """Nominal particle evaluations per frame (fewer with adaptive sample sets)."""
         return sum(s.evaluations for s in self.stages)
 
-    def scaled(self, factor: float) -> "SamplerConfig":
-        """The same strategy with every particle count multiplied by ``factor`` (>= 20 each)."""
-        def sc(s: AnnealStage) -> AnnealStage:
-            return replace(s, particles=max(MIN_PARTICLES, int(round(s.particles * factor))))
-        stages = tuple(sc(s) if isinstance(s, AnnealStage) else
-                       replace(s, branches=tuple(tuple(sc(x) for x in b) for b in s.branches))
-                       for s in self.stages)
+    def scaled(self, factor: float, std: float = 1.0, layers: float = 1.0) -> "SamplerConfig":
+        """The same strategy with every particle count multiplied by ``factor`` (>= 20 each),
+        every diffusion std by ``std`` and the layer count of the first stage by ``layers``
+        (>= 1): e.g. the low-variance tracking of informed prediction (thesis 6.2: 200 particles
+        and 4 initial layers instead of 800 and 10, a quarter of the variance)."""
+        def sc(s: AnnealStage, lay: float = 1.0) -> AnnealStage:
+            return replace(s, particles=max(MIN_PARTICLES, int(round(s.particles * factor))), std=s.std * std,
+                           layers=max(1, int(round(s.layers * lay))))
+        first = self.stages[0]
+        head = (sc(first, layers),) if isinstance(first, AnnealStage) else ()
+        stages = head + tuple(sc(s) if isinstance(s, AnnealStage) else
+                              replace(s, branches=tuple(tuple(sc(x) for x in b) for b in s.branches))
+                              for s in self.stages[len(head):])
         return replace(self, stages=stages)
 
     def summary(self) -> str:

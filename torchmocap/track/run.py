@@ -12,6 +12,12 @@ Result folder::
     stats.csv         per frame: evaluations, seconds, shape error, foreground, flags
     errors.csv, errors.png, summary.json   joint errors against ground truth (scenes only)
     overlay.mp4       with --overlay: the projected model over the masks, cameras tiled
+    motion_graph.npz  with --learn: the motion graph grown from this run's uninformed frames
+
+With ``graph`` (a motion graph of ``torchmocap learn`` or of an earlier ``--learn`` run) every
+frame is tracked in one of the modes of thesis Alg 6.1 (no motion / informed prediction /
+uninformed), recorded per frame (``mode`` in frames.jsonl and stats.csv) and summarised per
+mode in summary.json.
 
 A crash or Ctrl-C keeps every finished frame; ``resume=True`` continues after the last one and
 gives the same poses as an uninterrupted run (each frame's random numbers depend only on the
@@ -36,7 +42,7 @@ from ..io.poses import PoseSequence, export_bvh, export_kitchen_csv, load_pose_s
 from ..io.scene import SceneData
 from .config import load_sampler
 from .particles import ParticleSet
-from .tracker import FrameResult, Tracker, rough_initial_poses
+from .tracker import LOW_VARIANCE, FrameResult, Tracker, rough_initial_poses
 
 INIT_CHOICES = ("dataset", "default")
 BODY_CHOICES = ("dataset", "mean")
@@ -67,6 +73,10 @@ class TrackOptions:
     fps: float | None = None
     backend: str = "numba"
     presets_file: str | None = None
+    graph: str | None = None
+    learn: bool = False
+    low_variance: bool = False
+    match_radius: float | None = None
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
@@ -81,6 +91,7 @@ class TrackSummary:
     evaluations_per_frame: float
     errors: dict | None
     flagged: int
+    modes: dict | None = None
 
 
 def _atomic_json(path: Path, data: dict) -> None:
@@ -153,6 +164,8 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
     sampler = load_sampler(opts.preset, space, opts.presets_file)
     if opts.particles_scale != 1.0:
         sampler = sampler.scaled(opts.particles_scale)
+    if opts.low_variance:          # the sampler of informed frames, on every frame (control experiment)
+        sampler = sampler.scaled(*LOW_VARIANCE)
     if opts.estimate is not None:
         from dataclasses import replace
         sampler = replace(sampler, estimate=opts.estimate)
@@ -160,8 +173,18 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
     if not 0 <= opts.start < stop:
         raise InputError(f"frame range {opts.start}..{stop - 1} is empty (the dataset has {len(data)} frames)")
     template, x0, refine = _initial(opts, data, model, space)
+    predictor = None
+    if opts.graph or opts.learn:
+        from ..motion.graph import MotionGraph, load_graph
+        from ..motion.predict import MotionPredictor, PredictionSettings
+        if resume:
+            raise InputError("--resume is not supported for informed tracking (--graph/--learn): "
+                             "the motion graph's online state is not saved per frame; start the run again")
+        graph = load_graph(opts.graph) if opts.graph else MotionGraph()
+        predictor = MotionPredictor(graph, model, data.fps, learn=opts.learn, name=str(dataset),
+                                    settings=PredictionSettings(match_radius=opts.match_radius))
     tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
-                      backend=opts.backend)
+                      backend=opts.backend, predictor=predictor)
     tracker.start(x0)
     meta = {"format": "torchmocap-track", "version": 1, "dataset": str(Path(dataset).resolve()),
             "options": opts.to_json(), "sampler": sampler.summary(), "fps": data.fps,
@@ -205,17 +228,36 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
             print(f"interrupted after frame {opts.start + len(rows) - 1}; {len(rows)} frames kept in {out}; "
                   "run again with --resume to continue")
             _export(out, rows, model, data, opts, meta, complete=False)
+            _save_graph(out, predictor, opts)
             raise
         bar.close()
+    _save_graph(out, predictor, opts)
     summary = _export(out, rows, model, data, opts, meta, complete=True)
     summary.resumed_from = resumed_from
     return summary
 
 
+def _save_graph(out: Path, predictor, opts: TrackOptions) -> None:
+    if predictor is not None and opts.learn:
+        predictor.finish()
+        predictor.graph.save(out / "motion_graph.npz")
+
+
 def _row(r: FrameResult) -> dict:
     return {"frame": r.frame, "pose": r.pose.tolist(), "reduced": r.reduced.tolist(),
             "evaluations": r.evaluations, "seconds": round(r.seconds, 6), "shape_error": r.shape_error,
-            "foreground": r.foreground, "relative_error": r.relative_error, "flags": r.flags}
+            "foreground": r.foreground, "relative_error": r.relative_error, "flags": r.flags, "mode": r.mode}
+
+
+def mode_summary(rows: list[dict]) -> dict:
+    """Per tracking mode: share of frames, mean seconds and evaluations per frame."""
+    out = {}
+    for mode in sorted({r.get("mode", "uninformed") for r in rows}):
+        sel = [r for r in rows if r.get("mode", "uninformed") == mode]
+        out[mode] = {"frames": len(sel), "share": len(sel) / len(rows),
+                     "seconds_per_frame_mean": float(np.mean([r["seconds"] for r in sel])),
+                     "evaluations_per_frame": float(np.mean([r["evaluations"] for r in sel]))}
+    return out
 
 
 def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOptions, meta: dict,
@@ -233,14 +275,14 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
     export_bvh(out / "poses.bvh", model, final, fps)
     export_kitchen_csv(out / "poses.csv", model, final, fps)
     with open(out / "stats.csv", "w") as f:
-        f.write("frame,evaluations,seconds,shape_error,foreground,relative_error,flags\n")
+        f.write("frame,evaluations,seconds,shape_error,foreground,relative_error,mode,flags\n")
         for r in rows:
             f.write(f"{r['frame']},{r['evaluations']},{r['seconds']:.6f},{r['shape_error']},{r['foreground']},"
-                    f"{r['relative_error']:.5f},{' '.join(r['flags'])}\n")
+                    f"{r['relative_error']:.5f},{r.get('mode', 'uninformed')},{' '.join(r['flags'])}\n")
     secs = np.array([r["seconds"] for r in rows])
     evals = np.array([r["evaluations"] for r in rows])
     summary = TrackSummary(out, len(rows), 0, float(np.median(secs[1:] if len(secs) > 1 else secs)),
-                           float(evals.mean()), None, sum(1 for r in rows if r["flags"]))
+                           float(evals.mean()), None, sum(1 for r in rows if r["flags"]), mode_summary(rows))
     if isinstance(data, SceneData):
         from ..evaluate.metrics import joint_errors, summarise
         from ..evaluate.plots import plot_errors
@@ -256,7 +298,9 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
         _overlay(out / "overlay.mp4", rows, model, data, meta)
     _atomic_json(out / "summary.json", {"frames": len(rows), "seconds_per_frame_median": summary.seconds_per_frame,
                                         "evaluations_per_frame": summary.evaluations_per_frame,
-                                        "flagged_frames": summary.flagged, "joint_errors_mm": summary.errors})
+                                        "seconds_per_frame_mean": float(secs.mean()),
+                                        "flagged_frames": summary.flagged, "modes": summary.modes,
+                                        "joint_errors_mm": summary.errors})
     _atomic_json(out / "track.json", {**meta, "complete": complete and len(rows) == meta["frames"][1] - meta["frames"][0]})
     return summary
 

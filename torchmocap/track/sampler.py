@@ -103,9 +103,9 @@ class Sampler:
                 b_est = b_est | set(s.estimates)
             outs.append(b_cur)
         merged = ParticleSet.concat(outs)
-        return self._weigh(merged.x.numpy(), merged.errors), b_est
+        return self.weigh(merged.x.numpy(), merged.errors), b_est
 
-    def _weigh(self, x: np.ndarray, errors: torch.Tensor) -> ParticleSet:
+    def weigh(self, x: np.ndarray, errors: torch.Tensor) -> ParticleSet:
         """The particle set of poses ``x`` scored ``errors``, weighted by eqs 4.27 and 4.29."""
         e = errors.double().numpy()
         log_w = np.empty(len(e))
@@ -152,5 +152,5 @@ class Sampler:
             x = np.empty((n, self.space.dim))
             layer_kernels.propagate(cur.x.numpy(), cur.log_w.numpy(), u0, noise.numpy(), cols,
                                     scale.numpy(), elite, self.lower, self.upper, self.wrap_np, x)
-            cur = self._weigh(x, score(torch.from_numpy(x), parts))
+            cur = self.weigh(x, score(torch.from_numpy(x), parts))
         return cur

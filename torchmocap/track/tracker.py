@@ -26,6 +26,13 @@ from .particles import ParticleSet
 from .sampler import Sampler
 
 
+#: (particles, std, layers) factors of the sampler of informed frames (thesis 6.2: 200 of 800
+#: particles, 4 of 10 layers, a quarter of the variance) and of frames without motion (a sixth
+#: of the particles and of the variance)
+LOW_VARIANCE = (1 / 4, 1 / 2, 0.4)
+STILL = (1 / 6, 6 ** -0.5, 0.4)
+
+
 @dataclass
 class FrameResult:
     """One tracked frame.
@@ -35,6 +42,8 @@ class FrameResult:
     shape_error: e_s of the estimate (pixels, all cameras); foreground: COUNT(I_F) over cameras.
     flags: e.g. ``"empty"`` (no foreground in any camera: the last pose is held),
     ``"empty_camera"`` (some camera saw no foreground).
+    mode: ``"uninformed"`` (the full sampler), ``"informed"`` (predictions of a motion graph,
+    then the low-variance sampler) or ``"still"`` (no motion: the minimal sampler), thesis Alg 6.1.
     """
 
     frame: int
@@ -45,6 +54,7 @@ class FrameResult:
     shape_error: int
     foreground: int
     flags: list[str] = field(default_factory=list)
+    mode: str = "uninformed"
 
     @property
     def relative_error(self) -> float:
@@ -69,11 +79,16 @@ class Tracker:
         template: ``(87,)`` full pose supplying the inactive parameters.
         scale: outer-shape scale of the tracking body.
         seed: random seed; backend: rasteriser backend.
+        predictor: a :class:`~torchmocap.motion.predict.MotionPredictor` for informed
+            prediction (thesis Alg 6.1): frames without motion run the sampler with a sixth of
+            its particles and variance, frames whose motion the graph knows start from its
+            predictions and run it with a quarter of the particles and variance and 0.4 x the
+            layers (the thesis's 200 particles and 4 layers for 800 and 10).
     """
 
     def __init__(self, cameras: list[Camera], model: BodyModel, space: PoseSpace, sampler: SamplerConfig,
                  fps: float, template: torch.Tensor, *, scale: float = 1.0, seed: int = 0,
-                 backend: str = "numba"):
+                 backend: str = "numba", predictor=None):
         self.model = model
         self.space = space
         self.template = template.detach().double().clone()
@@ -81,7 +96,13 @@ class Tracker:
         ell = OuterShape(model.tables).primitives(model.lengths, scale)
         self.renderer = SilhouetteRenderer(cameras, ell, backend=backend)
         self.fk = FastKinematics(model, space, self.template)
-        self.sampler = Sampler(sampler, space, model.parents.tolist(), space.sigma(fps))
+        parents, sigma = model.parents.tolist(), space.sigma(fps)
+        self.sampler = Sampler(sampler, space, parents, sigma)
+        self.predictor = predictor
+        self.samplers = {"uninformed": self.sampler,
+                         "informed": Sampler(sampler.scaled(*LOW_VARIANCE), space, parents, sigma),
+                         "still": Sampler(sampler.scaled(*STILL), space, parents, sigma)}
+        self._previous_fg = None
         self.particles: ParticleSet | None = None
         self.hypotheses: torch.Tensor | None = None
         self.last: torch.Tensor | None = None
@@ -119,6 +140,7 @@ class Tracker:
         if (obs.n_foreground == 0).any():
             flags.append("empty_camera")
         evaluations = 0
+        mode, winner = "uninformed", None
         if n_fg == 0:
             flags = ["empty"]
         else:
@@ -136,13 +158,36 @@ class Tracker:
                 fits = [float(score(self.sampler.estimate(p)[None], None)[0]) for p in sets]
                 self.particles = sets[int(np.argmin(fits))]
                 self.hypotheses = None
+            elif self.predictor is not None:
+                mode, winner = self._inform(foreground, score)
+            sampler = self.samplers[mode]
             for _ in range(max(1, refine)):
-                self.particles = self.sampler.step(self.particles, score, gen)
-            self.last = self.sampler.estimate(self.particles)
+                self.particles = sampler.step(self.particles, score, gen)
+            self.last = sampler.estimate(self.particles)
         reduced = self.last.clone()
-        err = int(self.score(reduced[None], obs)[0]) if n_fg else 0
         pose = self.space.to_full(reduced[None], self.template)[0]
-        return FrameResult(frame, pose, reduced, evaluations, time.perf_counter() - t0, err, n_fg, flags)
+        if self.predictor is not None:
+            self.predictor.observe(frame, pose, mode if n_fg else "still", winner)
+            self._previous_fg = [np.asarray(f, bool) for f in foreground]
+        err = int(self.score(reduced[None], obs)[0]) if n_fg else 0
+        return FrameResult(frame, pose, reduced, evaluations, time.perf_counter() - t0, err, n_fg, flags,
+                           mode if n_fg else "uninformed")
+
+    def _inform(self, foreground, score) -> tuple[str, int | None]:
+        """Alg 6.1 lines 1-15: the mode of this frame and, for informed frames, the particle
+        set of the last estimate and the graph's predictions (scored, weighted) and the vertex
+        whose prediction fits best."""
+        if self._previous_fg is not None and self.predictor.is_still(foreground, self._previous_fg):
+            return "still", None
+        last_full = self.space.to_full(self.last[None], self.template)[0]
+        poses, src = self.predictor.predict(last_full)
+        if len(poses) == 0:
+            return "uninformed", None
+        x = torch.cat([self.last[None], self.space.clamp(self.space.from_full(poses))])
+        errors = score(x, None)
+        self.particles = self.samplers["informed"].weigh(x.numpy(), errors)
+        return "informed", int(src[int(torch.argmin(errors[1:]))])
+
 
 
 def standing_height(model: BodyModel) -> float:

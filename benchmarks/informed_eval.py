@@ -1,0 +1,87 @@
+"""Informed prediction with self-trained motion graphs (thesis 6.2.1, 6.2.2) on synthetic
+scenes of whole CMU sessions (25 Hz, 3 circle cameras, 384x288, noise-free, the `tracking`
+d.o.f. set, BIHS, seed 0, started from the ground truth of the first frame):
+
+  (a) 13_29 tracked with an empty graph that learns online (--learn), against uninformed BIHS;
+  (b) 13_30 tracked with the graph learned (torchmocap learn) from the *tracked* output of
+      uninformed 13_29, with match radii of 5 cm (the thesis's eps_sn, our default), 8 and
+      10 cm (--match-radius), against uninformed BIHS, and the control: low-variance BIHS
+      without the predictions (--low-variance).
+
+Reports per run the share of frames in each mode, the mean time per frame per mode and
+overall, and the joint errors.  Scenes and tracks are cached under
+benchmarks/results/informed (and scenes shared with benchmarks/activity_eval.py); delete a run
+folder to re-measure it.  Timings need an otherwise idle machine.
+
+Usage: python benchmarks/informed_eval.py
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from torchmocap import api
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data"
+OUT = Path(__file__).resolve().parent / "results" / "informed"
+SCENES = Path(__file__).resolve().parent / "results" / "activity" / "scenes"
+
+
+def scene(session: str) -> Path:
+    path = SCENES / session
+    if not (path / "scene.json").exists() or not json.loads((path / "scene.json").read_text()).get("complete"):
+        api.make_scene(path, source=DATA / "cmu" / f"{session}.amc", fps=25.0, dof_set="tracking",
+                       resume=True, sheet=False)
+    return path
+
+
+def run(name: str, session: str, **options) -> dict:
+    out = OUT / name
+    summary = out / "summary.json"
+    if not summary.exists() or not json.loads((out / "track.json").read_text()).get("complete"):
+        import shutil
+        shutil.rmtree(out, ignore_errors=True)
+        api.track_dataset(scene(session), out, preset="bihs", **options)
+    s = json.loads(summary.read_text())
+    e = s["joint_errors_mm"]
+    row = {"run": name, "session": session, "frames": s["frames"], "seconds_per_frame": s["seconds_per_frame_mean"],
+           "evaluations_per_frame": s["evaluations_per_frame"], "modes": s["modes"], "mean_mm": e["mean"],
+           "frac_max_le_100": e["frac_max_le_100"], "longest_run_over_100": e["longest_run_over_100"]}
+    print(json.dumps(row), flush=True)
+    return row
+
+
+def main() -> None:
+    if not (DATA / "cmu" / "13_29.amc").exists():
+        sys.exit(f"{DATA}/cmu is needed for this experiment")
+    OUT.mkdir(parents=True, exist_ok=True)
+    rows = [run("13_29_uninformed", "13_29"), run("13_29_learn_online", "13_29", learn=True)]
+    graph = OUT / "graph_13_29_tracked.npz"
+    if not graph.exists():
+        api.learn_graph([OUT / "13_29_uninformed" / "poses.npz"], graph)
+    rows += [run("13_30_uninformed", "13_30")]
+    rows += [run(f"13_30_informed_{int(100 * r)}cm", "13_30", graph=str(graph), match_radius=r) for r in (0.05, 0.08, 0.10)]
+    rows += [run("13_30_low_variance", "13_30", low_variance=True)]
+    base = {r["session"]: r for r in rows if r["run"].endswith("uninformed")}
+    lines = ["# Informed prediction with self-trained motion graphs (thesis 6.2.1-6.2.2)", "",
+             "BIHS, 3 cameras, 384x288, 25 Hz, noise-free synthetic scenes of whole CMU sessions; the "
+             "13_30 graph is learned from the tracked (not ground-truth) 13_29 poses", "",
+             "| run | frames | modes (share, mean s/frame) | mean s/frame | speed-up | evals/frame | "
+             "mean joint error (mm) | vs uninformed | frames max <= 100 mm | longest run > 100 mm |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        b = base[r["session"]]
+        modes = "; ".join(f"{m} {100 * v['share']:.1f} % at {v['seconds_per_frame_mean']:.3f}" for m, v in r["modes"].items())
+        lines.append(f"| {r['run']} | {r['frames']} | {modes} | {r['seconds_per_frame']:.3f} | "
+                     f"{b['seconds_per_frame'] / r['seconds_per_frame']:.2f}x | {r['evaluations_per_frame']:,.0f} | "
+                     f"{r['mean_mm']:.1f} | {r['mean_mm'] - b['mean_mm']:+.1f} | {100 * r['frac_max_le_100']:.1f} % | "
+                     f"{r['longest_run_over_100']} |")
+    (OUT / "summary.md").write_text("\n".join(lines) + "\n")
+    (OUT / "summary.json").write_text(json.dumps(rows, indent=2))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

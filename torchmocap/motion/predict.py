@@ -1,0 +1,165 @@
+"""Informed prediction with a self-trained motion graph (thesis 6.1.2, Alg 6.1).
+
+:class:`MotionPredictor` follows the tracker's estimates.  Each frame it
+
+- decides whether anything moved, by frame differencing of the foreground masks: fewer than
+  ``still_pixels`` changed pixels in every camera means *no motion* (the thesis's eps_pc = 30
+  at 384x288 with eps_ad = 50 on grey images; masks differ by 0 or 255, so only eps_pc
+  matters; it scales with the image area);
+- otherwise looks up the snippet of the recent estimates (eqs 6.1-6.4, the last s poses that
+  moved >= 2 cm) in the graph: every vertex within eps_sn is a match; the poses of the nearest
+  ``max_matches`` matches and of their ATN successors up to ``depth`` steps become predictions,
+  aligned to the current estimate by eq 6.11 (``H'_p = H_c H_i^-1 H_p`` on the pelvis);
+- after an uninformed frame, turns the new estimate (if it moved >= 2 cm) into a vertex,
+  linked to the previously inserted vertex or, right after informed frames, to the vertex
+  whose prediction won the last informed frame; new vertices wait ``delay`` seconds before
+  they join the graph, so that a new motion is not matched with itself at once.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..body import BodyModel
+from ..body.rotations import euler_to_matrix, matrix_to_euler
+from ..errors import InputError
+from .graph import MotionGraph
+from .snippets import pelvis_offsets, pelvis_rotations, snippet
+
+MODES = ("uninformed", "informed", "still")
+
+
+@dataclass(frozen=True)
+class PredictionSettings:
+    """depth: successors per match (3); max_matches: nearest matches used (8); delay: seconds
+    before a new vertex joins the graph (2); still_pixels: changed mask pixels per camera below
+    which a frame counts as no motion, at 384x288 (30; scaled with the image area);
+    match_radius: metres within which a vertex matches the current snippet (None: the graph's
+    eps_sn, the thesis's 5 cm)."""
+
+    depth: int = 3
+    max_matches: int = 8
+    delay: float = 2.0
+    still_pixels: float = 30.0
+    match_radius: float | None = None
+
+
+class MotionPredictor:
+    """Predictions from, and online learning of, a motion graph for one tracked sequence.
+
+    Args:
+        graph: the motion graph (may be empty; it grows when ``learn`` is true).
+        model: the tracking body (forward kinematics of the estimates).
+        fps: frame rate of the sequence; learn: insert uninformed estimates into the graph.
+    """
+
+    def __init__(self, graph: MotionGraph, model: BodyModel, fps: float, *, learn: bool = True,
+                 settings: PredictionSettings | None = None, name: str = "tracked"):
+        if len(graph) and np.isnan(graph.poses).any():
+            raise InputError("the motion graph holds vertices without poses (learned from joint "
+                             "positions only, e.g. TUM-kitchen CSV); predictions need pose files")
+        self.graph = graph
+        self.model = model
+        self.fps = float(fps)
+        self.learn = bool(learn)
+        self.settings = settings or PredictionSettings()
+        self.seq = graph.new_sequence(name, fps) if learn else None
+        self._offsets = pelvis_offsets(model)
+        with torch.no_grad():
+            self._base = model(torch.zeros(1, model.full_dim, dtype=torch.float64)).rotations[0, 0]
+        self._history: list[np.ndarray] = []       # joints of the last s kept estimates
+        self._last_kept: np.ndarray | None = None
+        self._pending: list[dict] = []             # vertices waiting for the delay
+        self._last_vertex: int | None = None       # the vertex a new one links to
+        self._previous_mode = "uninformed"
+        self._winner: int | None = None
+
+    # -- frame differencing -----------------------------------------------------------------
+    def is_still(self, foreground, previous) -> bool:
+        """No motion between two frames' masks (lists of ``(H, W)`` arrays, one per camera)."""
+        for a, b in zip(foreground, previous):
+            a, b = np.asarray(a, bool), np.asarray(b, bool)
+            limit = self.settings.still_pixels * a.size / (384 * 288)
+            if np.count_nonzero(a != b) >= limit:
+                return False
+        return True
+
+    # -- prediction -------------------------------------------------------------------------
+    def _joints(self, full: torch.Tensor) -> np.ndarray:
+        with torch.no_grad():
+            return self.model(full.double()[None]).translations[0].numpy()
+
+    def current_snippet(self) -> np.ndarray | None:
+        if not self._history:
+            return None
+        h = np.asarray(self._history)
+        R = pelvis_rotations(h[-1:], self._offsets)[0]
+        return snippet(h, R, self.graph.settings.s)
+
+    def predict(self, current: torch.Tensor) -> tuple[torch.Tensor, np.ndarray]:
+        """``(P, 87)`` predicted full poses for the frame after the estimate ``current (87,)``
+        and ``(P,)`` the vertices they came from (empty if nothing matches)."""
+        q = self.current_snippet()
+        empty = (torch.empty(0, 87, dtype=torch.float64), np.empty(0, np.int64))
+        if q is None or len(self.graph) == 0:
+            return empty
+        r = self.settings.match_radius or self.graph.settings.eps_sn
+        idx, _ = self.graph.index.radius(q, r)
+        if len(idx) == 0:
+            return empty
+        out, src = [], []
+        for v in idx[:self.settings.max_matches]:
+            for w in [int(v)] + self.graph.successors(int(v), self.settings.depth):
+                out.append(self.align(current, int(v), w))
+                src.append(w)
+        return torch.stack(out), np.array(src, np.int64)
+
+    def align(self, current: torch.Tensor, match: int, target: int) -> torch.Tensor:
+        """Eq 6.11: the pose of vertex ``target`` moved by the pelvis transform that takes the
+        pose of vertex ``match`` onto ``current``.  World pelvis rotations are ``B E(angles)``
+        (B the rest orientation), so the angles compose as ``E' = E_c E_i^T E_p``."""
+        poses = torch.from_numpy(self.graph.poses[[match, target]])
+        c, i, p = current.double(), poses[0], poses[1]
+        Ec, Ei, Ep = euler_to_matrix(torch.stack([c[3:6], i[3:6], p[3:6]]))
+        B = self._base
+        out = p.clone()
+        out[3:6] = matrix_to_euler(Ec @ Ei.T @ Ep)
+        out[:3] = c[:3] + (B @ Ec @ Ei.T @ B.T) @ (p[:3] - i[:3])
+        return out
+
+    # -- learning ---------------------------------------------------------------------------
+    def observe(self, frame: int, estimate: torch.Tensor, mode: str, winner: int | None = None) -> None:
+        """Record the frame's estimate ``(87,)`` and how it was tracked (one of :data:`MODES`);
+        ``winner``: the vertex whose prediction won an informed frame."""
+        if mode not in MODES:
+            raise InputError(f"unknown tracking mode {mode!r}")
+        joints = self._joints(estimate)
+        st = self.graph.settings
+        moved = self._last_kept is None or np.linalg.norm(joints - self._last_kept, axis=-1).mean() >= st.min_move
+        if moved:
+            self._history.append(joints)
+            del self._history[:-st.s]
+            self._last_kept = joints
+        if mode == "informed":
+            self._winner = winner
+        elif mode == "uninformed" and self.learn and moved:
+            link = ("vertex", self._winner) if self._previous_mode == "informed" and self._winner is not None \
+                else ("previous", None)
+            self._pending.append({"frame": frame, "snippet": self.current_snippet(), "joints": joints,
+                                  "pose": estimate.double().numpy().copy(), "link": link})
+        if mode != "still":
+            self._previous_mode = mode
+        self._commit(frame)
+
+    def _commit(self, frame: int, everything: bool = False) -> None:
+        while self._pending and (everything or frame - self._pending[0]["frame"] >= self.settings.delay * self.fps):
+            p = self._pending.pop(0)
+            pred = p["link"][1] if p["link"][0] == "vertex" else self._last_vertex
+            self._last_vertex = self.graph.add_vertex(p["snippet"], p["joints"], self.seq, p["frame"],
+                                                      predecessor=pred, pose=p["pose"])
+
+    def finish(self) -> None:
+        """Insert the vertices still waiting for their delay (end of the sequence)."""
+        self._commit(0, everything=True)
