@@ -57,7 +57,9 @@ def tracked(session: str) -> Path:
         api.make_scene(scene, source=DATA / "cmu" / f"{session}.amc", fps=FPS, dof_set="tracking",
                        resume=True, sheet=False)
     out = OUT / "tracked" / session
-    api.track_dataset(scene, out, preset="bihs", resume=True)
+    done = (out / "track.json").exists() and json.loads((out / "track.json").read_text()).get("complete")
+    if not done:
+        api.track_dataset(scene, out, preset="bihs", resume=True)
     return out / "poses.npz"
 
 

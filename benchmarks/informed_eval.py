@@ -4,9 +4,10 @@ d.o.f. set, BIHS, seed 0, started from the ground truth of the first frame):
 
   (a) 13_29 tracked with an empty graph that learns online (--learn), against uninformed BIHS;
   (b) 13_30 tracked with the graph learned (torchmocap learn) from the *tracked* output of
-      uninformed 13_29, with match radii of 5 cm (the thesis's eps_sn, our default), 8 and
-      10 cm (--match-radius), against uninformed BIHS, and the control: low-variance BIHS
-      without the predictions (--low-variance).
+      uninformed 13_29, with match radii of 5 cm (the thesis's eps_sn), 8 and 10 cm (our
+      default, --match-radius), with the thesis's successor poses at 10 cm
+      (--successor-poses), against uninformed BIHS, and the control: low-variance BIHS without
+      the predictions (--low-variance).
 
 Reports per run the share of frames in each mode, the mean time per frame per mode and
 overall, and the joint errors.  Scenes and tracks are cached under
@@ -63,6 +64,7 @@ def main() -> None:
         api.learn_graph([OUT / "13_29_uninformed" / "poses.npz"], graph)
     rows += [run("13_30_uninformed", "13_30")]
     rows += [run(f"13_30_informed_{int(100 * r)}cm", "13_30", graph=str(graph), match_radius=r) for r in (0.05, 0.08, 0.10)]
+    rows += [run("13_30_informed_10cm_successor_poses", "13_30", graph=str(graph), joint_motion=False)]
     rows += [run("13_30_low_variance", "13_30", low_variance=True)]
     base = {r["session"]: r for r in rows if r["run"].endswith("uninformed")}
     lines = ["# Informed prediction with self-trained motion graphs (thesis 6.2.1-6.2.2)", "",

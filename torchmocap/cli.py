@@ -160,8 +160,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="grow the motion graph (--graph, or an empty one) from the uninformed frames while "
                    "tracking and write it to OUT/motion_graph.npz")
     t.add_argument("--match-radius", type=float,
-                   help="metres within which a graph vertex matches the recent motion (default: the "
-                   "graph's eps_sn, 0.05 as in the thesis)")
+                   help="metres within which a graph vertex matches the recent motion (default: 0.10, "
+                   "twice the thesis's eps_sn; see the README)")
+    t.add_argument("--successor-poses", action="store_true",
+                   help="predict the successors' own joint angles (the thesis) instead of the current "
+                   "angles plus the successors' change (default)")
     t.add_argument("--low-variance", action="store_true",
                    help="track every frame with the low-variance sampler of informed frames, without "
                    "predictions (the thesis's control experiment)")
@@ -264,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
                                   particles_scale=args.particles_scale, smooth=args.smooth,
                                   overlay=args.overlay, resume=args.resume, backend=args.backend,
                                   graph=args.graph, learn=args.learn, low_variance=args.low_variance,
-                                  match_radius=args.match_radius)
+                                  match_radius=args.match_radius, joint_motion=not args.successor_poses)
             print(f"tracked {s.frames} frames into {s.out}"
                   + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
                   + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "

@@ -7,9 +7,12 @@
   at 384x288 with eps_ad = 50 on grey images; masks differ by 0 or 255, so only eps_pc
   matters; it scales with the image area);
 - otherwise looks up the snippet of the recent estimates (eqs 6.1-6.4, the last s poses that
-  moved >= 2 cm) in the graph: every vertex within eps_sn is a match; the poses of the nearest
-  ``max_matches`` matches and of their ATN successors up to ``depth`` steps become predictions,
-  aligned to the current estimate by eq 6.11 (``H'_p = H_c H_i^-1 H_p`` on the pelvis);
+  moved >= 2 cm) in the graph: every vertex within ``match_radius`` is a match; the poses of
+  the nearest ``max_matches`` matches and of their ATN successors up to ``depth`` steps become
+  predictions, aligned to the current estimate by eq 6.11 (``H'_p = H_c H_i^-1 H_p`` on the
+  pelvis) and, by default, carrying the current joint angles plus the change from the match
+  to the successor (the successor's own angles were 70 mm off the next pose on CMU 13_30,
+  the change 21 mm; see checkpoints/README.md);
 - after an uninformed frame, turns the new estimate (if it moved >= 2 cm) into a vertex,
   linked to the previously inserted vertex or, right after informed frames, to the vertex
   whose prediction won the last informed frame; new vertices wait ``delay`` seconds before
@@ -36,14 +39,18 @@ class PredictionSettings:
     """depth: successors per match (3); max_matches: nearest matches used (8); delay: seconds
     before a new vertex joins the graph (2); still_pixels: changed mask pixels per camera below
     which a frame counts as no motion, at 384x288 (30; scaled with the image area);
-    match_radius: metres within which a vertex matches the current snippet (None: the graph's
-    eps_sn, the thesis's 5 cm)."""
+    match_radius: metres within which a vertex matches the current snippet (default 0.10, twice
+    the thesis's eps_sn: measured on CMU 13_30 with a graph of tracked 13_29, 5 cm matched 2 %
+    of the frames, 10 cm 70 %; None: the graph's eps_sn); joint_motion: the joint angles of a prediction are the current
+    ones plus the change from the match to its successor (True), or the successor's own (False,
+    the thesis: eq 6.11 moves the pelvis only)."""
 
     depth: int = 3
     max_matches: int = 8
     delay: float = 2.0
     still_pixels: float = 30.0
-    match_radius: float | None = None
+    match_radius: float | None = 0.10
+    joint_motion: bool = True
 
 
 class MotionPredictor:
@@ -119,12 +126,13 @@ class MotionPredictor:
     def align(self, current: torch.Tensor, match: int, target: int) -> torch.Tensor:
         """Eq 6.11: the pose of vertex ``target`` moved by the pelvis transform that takes the
         pose of vertex ``match`` onto ``current``.  World pelvis rotations are ``B E(angles)``
-        (B the rest orientation), so the angles compose as ``E' = E_c E_i^T E_p``."""
+        (B the rest orientation), so the angles compose as ``E' = E_c E_i^T E_p``.  With
+        ``joint_motion`` the joint angles are ``current + (target - match)``."""
         poses = torch.from_numpy(self.graph.poses[[match, target]])
         c, i, p = current.double(), poses[0], poses[1]
         Ec, Ei, Ep = euler_to_matrix(torch.stack([c[3:6], i[3:6], p[3:6]]))
         B = self._base
-        out = p.clone()
+        out = c + (p - i) if self.settings.joint_motion else p.clone()
         out[3:6] = matrix_to_euler(Ec @ Ei.T @ Ep)
         out[:3] = c[:3] + (B @ Ec @ Ei.T @ B.T) @ (p[:3] - i[:3])
         return out

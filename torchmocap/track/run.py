@@ -77,6 +77,7 @@ class TrackOptions:
     learn: bool = False
     low_variance: bool = False
     match_radius: float | None = None
+    joint_motion: bool = True
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
@@ -182,7 +183,9 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
                              "the motion graph's online state is not saved per frame; start the run again")
         graph = load_graph(opts.graph) if opts.graph else MotionGraph()
         predictor = MotionPredictor(graph, model, data.fps, learn=opts.learn, name=str(dataset),
-                                    settings=PredictionSettings(match_radius=opts.match_radius))
+                                    settings=PredictionSettings(**({} if opts.match_radius is None else
+                                                                   {"match_radius": opts.match_radius}),
+                                                                joint_motion=opts.joint_motion))
     tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
                       backend=opts.backend, predictor=predictor)
     tracker.start(x0)

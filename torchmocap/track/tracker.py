@@ -26,9 +26,9 @@ from .particles import ParticleSet
 from .sampler import Sampler
 
 
-#: (particles, std, layers) factors of the sampler of informed frames (thesis 6.2: 200 of 800
-#: particles, 4 of 10 layers, a quarter of the variance) and of frames without motion (a sixth
-#: of the particles and of the variance)
+#: (particles, std, first-stage layers) factors of the sampler of informed frames (thesis 6.2:
+#: 200 of 800 particles, 4 of 10 layers, a quarter of the variance) and of frames without
+#: motion (a sixth of the particles and of the variance)
 LOW_VARIANCE = (1 / 4, 1 / 2, 0.4)
 STILL = (1 / 6, 6 ** -0.5, 0.4)
 
@@ -83,7 +83,7 @@ class Tracker:
             prediction (thesis Alg 6.1): frames without motion run the sampler with a sixth of
             its particles and variance, frames whose motion the graph knows start from its
             predictions and run it with a quarter of the particles and variance and 0.4 x the
-            layers (the thesis's 200 particles and 4 layers for 800 and 10).
+            first stage's layers (the thesis's 200 particles and 4 layers for 800 and 10).
     """
 
     def __init__(self, cameras: list[Camera], model: BodyModel, space: PoseSpace, sampler: SamplerConfig,
