@@ -164,3 +164,15 @@ def test_mocap6_labels_cover_the_cmu_sessions():
         assert frames[0] == 1 and len(frames) == n_amc
         n25 = int((n_amc - 1) / 120 * 25) + 1
         assert len(labels_at_rate(frames, lab, 120.0, 25.0, n25)) == n25
+
+
+def test_from_graph_refuses_unlabelled_or_empty_graphs(model):
+    from torchmocap.motion.graph import MotionGraph
+    with pytest.raises(InputError, match="empty"):
+        ActivityRecognizer.from_graph(MotionGraph())
+    g = MotionGraph()
+    a, ya = labelled_track(model, [("step", 4, 0.0)])
+    g.add_track(a, {"label": ya})
+    g.add_track(a)                                   # e.g. vertices learned online, no labels
+    with pytest.raises(InputError, match="lack labels"):
+        ActivityRecognizer.from_graph(g)

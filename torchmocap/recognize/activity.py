@@ -139,6 +139,11 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
         streams = sorted(graph.g.nodes[0]["labels"])
         if not streams:
             raise InputError("the motion graph has no labels: learn it with --labels")
+        unlabelled = [v for v in graph.g.nodes if set(graph.g.nodes[v]["labels"]) != set(streams)]
+        if unlabelled:
+            raise InputError(f"{len(unlabelled)} graph vertices lack labels of the streams {streams} "
+                             "(e.g. vertices learned online by track --learn); recognise with a graph "
+                             "learned from labelled sequences")
         rec.graph_, rec.streams_, rec._fps, rec._train_labels = graph, {}, [], {s: [] for s in streams}
         seqs = np.array([graph.g.nodes[v]["seq"] for v in range(len(graph))])
         frames = np.array([graph.g.nodes[v]["frame"] for v in range(len(graph))])
