@@ -45,7 +45,7 @@ def test_cli_errors_are_clear(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("cmd", ["demo", "info", "retarget", "convert", "calib", "rig", "mesh", "scene", "track",
-                                 "learn", "recognize"])
+                                 "learn", "recognize", "kitchen"])
 def test_help_for_every_command(cmd):
     r = subprocess.run([sys.executable, "-m", "torchmocap.cli", cmd, "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "usage" in r.stdout

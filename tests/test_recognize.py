@@ -176,3 +176,41 @@ def test_from_graph_refuses_unlabelled_or_empty_graphs(model):
     g.add_track(a)                                   # e.g. vertices learned online, no labels
     with pytest.raises(InputError, match="lack labels"):
         ActivityRecognizer.from_graph(g)
+
+
+def _kitchen_dataset(model, root):
+    from torchmocap.io.kitchen import write_kitchen_labels, write_kitchen_poses
+    specs = {"seq1": ([("step", 5, 0.0), ("wave", 5, 0.0)], 0.0), "seq2": ([("wave", 4, 1.0), ("step", 4, 0.5)], 1.5),
+             "seq3": ([("step", 3, 2.0), ("wave", 3, 1.0), ("step", 3, 0.0)], -1.0)}
+    for name, (segs, heading) in specs.items():
+        track, lab = labelled_track(model, segs, heading=heading)
+        d = root / name
+        d.mkdir(parents=True)
+        write_kitchen_poses(d / "poses.csv", model.tables.part_names, track.positions, 25.0)
+        hand = np.where(lab == "wave", "Reaching", "CarryingWhileLocomoting")
+        write_kitchen_labels(d / "labels.csv", np.arange(len(lab)), {"trunk": list(lab), "righthand": list(hand)})
+
+
+def test_kitchen_evaluation_local_and_dask_agree(model, tmp_path):
+    """Leave-one-sequence-out recognition over a TUM-layout directory written by the package,
+    on a local process pool and on a Dask LocalCluster of 2 workers: same labels, one report."""
+    from torchmocap.recognize.kitchen import run_kitchen
+    _kitchen_dataset(model, tmp_path / "data")
+    local = run_kitchen(tmp_path / "data", tmp_path / "local", engine="local", workers=2)
+    dask = run_kitchen(tmp_path / "data", tmp_path / "dask", engine="dask", workers=2)
+    assert local["sequences"] == ["seq1", "seq2", "seq3"]
+    for s in ("trunk", "righthand"):
+        assert local["streams"][s]["accuracy"] == dask["streams"][s]["accuracy"] > 0.8
+        assert (tmp_path / "dask" / f"confusion_{s}.png").exists()
+    assert "| seq2 |" in (tmp_path / "local" / "report.md").read_text()
+    import json
+    kept = tmp_path / "local" / "results" / "seq2.json"
+    r = json.loads(kept.read_text())
+    r["streams"]["trunk"]["pred"] = ["wave"] * len(r["streams"]["trunk"]["pred"])
+    kept.write_text(json.dumps(r))                      # a kept result is reused, not recomputed ...
+    assert run_kitchen(tmp_path / "data", tmp_path / "local")["streams"]["trunk"]["accuracy"] < local["streams"]["trunk"]["accuracy"]
+    again = run_kitchen(tmp_path / "data", tmp_path / "local", engine="local", train=["seq1", "seq2"])
+    assert again["sequences"] == ["seq3"]               # ... unless its training set differs
+    assert json.loads((tmp_path / "local" / "results" / "seq3.json").read_text())["train"] == ["seq1", "seq2"]
+    with pytest.raises(InputError, match="no sequences named"):
+        run_kitchen(tmp_path / "data", tmp_path / "x", train=["nope"])

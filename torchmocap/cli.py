@@ -12,7 +12,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="torchmocap", description=(
         "Markerless multi-camera motion capture with the RAMSIS-style anthropometric body model "
         "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, rig, mesh, scene, track, "
-        "learn, recognize."))
+        "learn, recognize, kitchen."))
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="pose the body through a built-in motion and write results",
@@ -208,6 +208,23 @@ def _parser() -> argparse.ArgumentParser:
                     "the thesis suggests 3)")
     rc.add_argument("--label-fps", type=float, default=120.0, help="frame rate of frame,label files (default: %(default)s)")
     rc.add_argument("--label-start", type=float, default=0.0, help="seconds into the labelled recording (default: 0)")
+
+    kt = sub.add_parser("kitchen", help="evaluate activity recognition over a directory of TUM-layout sequences",
+                        description="Every sub-folder of ROOT with poses.csv and labels.csv is a sequence. "
+                        "Each test sequence is recognised with a model fitted on the training sequences "
+                        "(default: all others, leave one out); the work units run on a local process pool "
+                        "or on Dask distributed (a LocalCluster, or --scheduler for a cluster).  Writes "
+                        "OUT/report.md, summary.json, confusion_<stream>.png and results/<sequence>.json "
+                        "(kept across runs: a re-run computes only missing sequences).")
+    kt.add_argument("root", help="directory of sequence folders (TUM-kitchen layout)")
+    kt.add_argument("--out", required=True, help="report folder")
+    kt.add_argument("--train", nargs="+", help="names of the training sequences (default: leave one out)")
+    kt.add_argument("--engine", choices=["local", "dask"], default="local",
+                    help="local process pool or Dask distributed (default: %(default)s)")
+    kt.add_argument("--workers", type=int, default=2, help="processes of the pool / LocalCluster (default: %(default)s)")
+    kt.add_argument("--scheduler", help="address of a running Dask scheduler (implies --engine dask)")
+    kt.add_argument("--relax", type=float, default=2.0, help="unknown threshold in eps_sn (default: %(default)s)")
+    kt.add_argument("--smoothing", choices=["hmm", "none"], default="hmm", help="label smoothing (default: %(default)s)")
     return p
 
 
@@ -291,6 +308,15 @@ def main(argv: list[str] | None = None) -> int:
             for s, a in acc.items():
                 if a is not None:
                     print(f"stream {s}: frame accuracy {100 * a:.1f} % (report_{s}.md, confusion_{s}.png)")
+        elif args.command == "kitchen":
+            from .recognize.kitchen import run_kitchen
+            summ = run_kitchen(args.root, args.out, train=args.train, engine="dask" if args.scheduler else args.engine,
+                               workers=args.workers, scheduler=args.scheduler, relax=args.relax,
+                               smoothing=args.smoothing)
+            for s, v in summ["streams"].items():
+                print(f"stream {s}: frame accuracy {100 * v['accuracy']:.1f} % over {v['frames']} frames of "
+                      f"{len(summ['sequences'])} test sequences")
+            print(f"wrote {Path(args.out) / 'report.md'}")
         elif args.command == "mesh":
             api.export_mesh(args.poses, args.out, args.frame, args.scale)
             print(f"wrote {args.out}")
