@@ -229,7 +229,8 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
         except KeyboardInterrupt:
             bar.close()
             print(f"interrupted after frame {opts.start + len(rows) - 1}; {len(rows)} frames kept in {out}; "
-                  "run again with --resume to continue")
+                  + ("the motion graph so far is in motion_graph.npz" if predictor is not None and opts.learn
+                     else "" if predictor is not None else "run again with --resume to continue"))
             _export(out, rows, model, data, opts, meta, complete=False)
             _save_graph(out, predictor, opts)
             raise
