@@ -26,7 +26,6 @@ from pathlib import Path
 import numpy as np
 
 from torchmocap import api
-from torchmocap.io.labels import labels_at_rate, read_frame_labels
 from torchmocap.io.poses import PoseSequence, save_pose_sequence
 from torchmocap.motion.snippets import load_joint_track
 from torchmocap.recognize.activity import ActivityRecognizer
@@ -50,23 +49,27 @@ def ground_truth(session: str) -> Path:
     return path
 
 
-def tracked(session: str) -> Path:
-    """BIHS-tracked poses of a synthetic scene of the whole session."""
-    scene = OUT / "scenes" / session
-    if not (scene / "scene.json").exists() or not json.loads((scene / "scene.json").read_text()).get("complete"):
-        api.make_scene(scene, source=DATA / "cmu" / f"{session}.amc", fps=FPS, dof_set="tracking",
+def scene(session: str) -> Path:
+    """Synthetic scene of the whole session (3 circle cameras, 384x288, tracking set; cached)."""
+    path = OUT / "scenes" / session
+    if not (path / "scene.json").exists() or not json.loads((path / "scene.json").read_text()).get("complete"):
+        api.make_scene(path, source=DATA / "cmu" / f"{session}.amc", fps=FPS, dof_set="tracking",
                        resume=True, sheet=False)
+    return path
+
+
+def tracked(session: str) -> Path:
+    """BIHS-tracked poses of the session's synthetic scene."""
     out = OUT / "tracked" / session
     done = (out / "track.json").exists() and json.loads((out / "track.json").read_text()).get("complete")
     if not done:
-        api.track_dataset(scene, out, preset="bihs", resume=True)
+        api.track_dataset(scene(session), out, preset="bihs", resume=True)
     return out / "poses.npz"
 
 
 def labels(session: str, n: int) -> np.ndarray:
-    path = DATA / "mocap6" / f"{session}_labels.csv"
-    frames, lab = read_frame_labels(path)
-    return labels_at_rate(frames, lab, 120.0, FPS, n, path=path)
+    """The mocap6 labels of the session's first n frames at 25 Hz."""
+    return api.read_track_labels(DATA / "mocap6" / f"{session}_labels.csv", n, FPS)["label"]
 
 
 def main() -> None:

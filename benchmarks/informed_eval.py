@@ -10,9 +10,9 @@ d.o.f. set, BIHS, seed 0, started from the ground truth of the first frame):
       the predictions (--low-variance).
 
 Reports per run the share of frames in each mode, the mean time per frame per mode and
-overall, and the joint errors.  Scenes and tracks are cached under
-benchmarks/results/informed (and scenes shared with benchmarks/activity_eval.py); delete a run
-folder to re-measure it.  Timings need an otherwise idle machine.
+overall, and the joint errors.  Tracks are cached under benchmarks/results/informed, scenes
+under benchmarks/results/activity/scenes (shared with benchmarks/activity_eval.py); delete a
+run folder to re-measure it.  Timings need an otherwise idle machine.
 
 Usage: python benchmarks/informed_eval.py
 """
@@ -27,15 +27,9 @@ from torchmocap import api
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 OUT = Path(__file__).resolve().parent / "results" / "informed"
-SCENES = Path(__file__).resolve().parent / "results" / "activity" / "scenes"
 
-
-def scene(session: str) -> Path:
-    path = SCENES / session
-    if not (path / "scene.json").exists() or not json.loads((path / "scene.json").read_text()).get("complete"):
-        api.make_scene(path, source=DATA / "cmu" / f"{session}.amc", fps=25.0, dof_set="tracking",
-                       resume=True, sheet=False)
-    return path
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from activity_eval import scene  # noqa: E402  (the scenes are shared with the activity experiment)
 
 
 def run(name: str, session: str, **options) -> dict:

@@ -169,9 +169,9 @@ def test_predictions_are_aligned_by_eq_6_11(model):
     p = MotionPredictor(g, model, 25.0, learn=False)
     i, succ = 5, g.successors(5, 3)
     fi, fp = g.g.nodes[i]["frame"], g.g.nodes[succ[-1]]["frame"]
-    assert torch.allclose(p.align(poses[fi], i, succ[-1]), poses[fp], atol=1e-9)     # no motion to undo
+    assert torch.allclose(p.align(poses[fi], [i], [succ[-1]])[0], poses[fp], atol=1e-9)     # no motion to undo
     moved = _rigid(model, poses, 1.1, [0.7, -0.4, 0.0])
-    aligned = p.align(moved[fi], i, succ[-1])
+    aligned = p.align(moved[fi], [i], [succ[-1]])[0]
     assert torch.allclose(model(aligned[None]).translations, model(moved[fp:fp + 1]).translations, atol=1e-9)
 
 

@@ -29,7 +29,7 @@ from ..body import BodyModel
 from ..body.rotations import euler_to_matrix, matrix_to_euler
 from ..errors import InputError
 from .graph import MotionGraph
-from .snippets import pelvis_offsets, pelvis_rotations, snippet
+from .snippets import SnippetHistory, pelvis_offsets
 
 MODES = ("uninformed", "informed", "still")
 
@@ -73,11 +73,10 @@ class MotionPredictor:
         self.learn = bool(learn)
         self.settings = settings or PredictionSettings()
         self.seq = graph.new_sequence(name, fps) if learn else None
-        self._offsets = pelvis_offsets(model)
         with torch.no_grad():
             self._base = model(torch.zeros(1, model.full_dim, dtype=torch.float64)).rotations[0, 0]
-        self._history: list[np.ndarray] = []       # joints of the last s kept estimates
-        self._last_kept: np.ndarray | None = None
+        st = graph.settings
+        self._history = SnippetHistory(st.s, st.min_move, pelvis_offsets(model))   # recent estimates
         self._pending: list[dict] = []             # vertices waiting for the delay
         self._last_vertex: int | None = None       # the vertex a new one links to
         self._previous_mode = "uninformed"
@@ -98,17 +97,10 @@ class MotionPredictor:
         with torch.no_grad():
             return self.model(full.double()[None]).translations[0].numpy()
 
-    def current_snippet(self) -> np.ndarray | None:
-        if not self._history:
-            return None
-        h = np.asarray(self._history)
-        R = pelvis_rotations(h[-1:], self._offsets)[0]
-        return snippet(h, R, self.graph.settings.s)
-
     def predict(self, current: torch.Tensor) -> tuple[torch.Tensor, np.ndarray]:
         """``(P, 87)`` predicted full poses for the frame after the estimate ``current (87,)``
         and ``(P,)`` the vertices they came from (empty if nothing matches)."""
-        q = self.current_snippet()
+        q = self._history.snippet()
         empty = (torch.empty(0, 87, dtype=torch.float64), np.empty(0, np.int64))
         if q is None or len(self.graph) == 0:
             return empty
@@ -116,25 +108,29 @@ class MotionPredictor:
         idx, _ = self.graph.index.radius(q, r)
         if len(idx) == 0:
             return empty
-        out, src = [], []
+        match, src = [], []
         for v in idx[:self.settings.max_matches]:
             for w in [int(v)] + self.graph.successors(int(v), self.settings.depth):
-                out.append(self.align(current, int(v), w))
+                match.append(int(v))
                 src.append(w)
-        return torch.stack(out), np.array(src, np.int64)
+        return self.align(current, np.array(match), np.array(src)), np.array(src, np.int64)
 
-    def align(self, current: torch.Tensor, match: int, target: int) -> torch.Tensor:
-        """Eq 6.11: the pose of vertex ``target`` moved by the pelvis transform that takes the
-        pose of vertex ``match`` onto ``current``.  World pelvis rotations are ``B E(angles)``
-        (B the rest orientation), so the angles compose as ``E' = E_c E_i^T E_p``.  With
-        ``joint_motion`` the joint angles are ``current + (target - match)``."""
-        poses = torch.from_numpy(self.graph.poses[[match, target]])
-        c, i, p = current.double(), poses[0], poses[1]
-        Ec, Ei, Ep = euler_to_matrix(torch.stack([c[3:6], i[3:6], p[3:6]]))
+    def align(self, current: torch.Tensor, match: np.ndarray, target: np.ndarray) -> torch.Tensor:
+        """Eq 6.11: ``(P, 87)`` the poses of the vertices ``target (P,)`` moved by the pelvis
+        transforms that take the poses of the vertices ``match (P,)`` onto ``current (87,)``.
+        World pelvis rotations are ``B E(angles)`` (B the rest orientation), so the angles
+        compose as ``E' = E_c E_i^T E_p``.  With ``joint_motion`` the joint angles are
+        ``current + (target - match)``."""
+        i = torch.from_numpy(self.graph.poses[np.asarray(match)])
+        p = torch.from_numpy(self.graph.poses[np.asarray(target)])
+        c = current.double()
+        Ec = euler_to_matrix(c[3:6])
+        Ei, Ep = euler_to_matrix(i[:, 3:6]), euler_to_matrix(p[:, 3:6])
         B = self._base
+        rel = Ec @ Ei.transpose(-1, -2)                                  # (P, 3, 3)
         out = c + (p - i) if self.settings.joint_motion else p.clone()
-        out[3:6] = matrix_to_euler(Ec @ Ei.T @ Ep)
-        out[:3] = c[:3] + (B @ Ec @ Ei.T @ B.T) @ (p[:3] - i[:3])
+        out[:, 3:6] = matrix_to_euler(rel @ Ep)
+        out[:, :3] = c[:3] + ((B @ rel @ B.T) @ (p[:, :3] - i[:, :3])[..., None])[..., 0]
         return out
 
     # -- learning ---------------------------------------------------------------------------
@@ -144,18 +140,13 @@ class MotionPredictor:
         if mode not in MODES:
             raise InputError(f"unknown tracking mode {mode!r}")
         joints = self._joints(estimate)
-        st = self.graph.settings
-        moved = self._last_kept is None or np.linalg.norm(joints - self._last_kept, axis=-1).mean() >= st.min_move
-        if moved:
-            self._history.append(joints)
-            del self._history[:-st.s]
-            self._last_kept = joints
+        moved = self._history.push(joints)
         if mode == "informed":
             self._winner = winner
         elif mode == "uninformed" and self.learn and moved:
             link = ("vertex", self._winner) if self._previous_mode == "informed" and self._winner is not None \
                 else ("previous", None)
-            self._pending.append({"frame": frame, "snippet": self.current_snippet(), "joints": joints,
+            self._pending.append({"frame": frame, "snippet": self._history.snippet(), "joints": joints,
                                   "pose": estimate.double().numpy().copy(), "link": link})
         if mode != "still":
             self._previous_mode = mode

@@ -90,14 +90,21 @@ def load_joint_track(path: str | Path, model: BodyModel | None = None) -> JointT
         pos = m.positions(0.01) @ Y_UP_TO_Z_UP.T                     # our BVH files are in cm, y up
         return JointTrack(pos[:, [m.names.index(n) for n in names]], 1.0 / m.frame_time, str(path))
     if suffix == ".csv":
-        k = read_kitchen_poses(path)
-        missing = [n for n in names if n not in k.joint_names]
-        if missing:
-            raise FormatError(path, f"columns for the body parts {missing[:4]} are missing")
-        dt = np.diff(k.time)
-        fps = 1.0 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else 25.0
-        return JointTrack(k.positions[:, [k.joint_names.index(n) for n in names]], fps, str(path))
+        return kitchen_joint_track(read_kitchen_poses(path), path, names)
     raise InputError(f"{path}: unknown pose file type (expected .npz, .bvh, .csv or a sequence folder)")
+
+
+def kitchen_joint_track(k, path: str | Path, names: list[str] | None = None) -> JointTrack:
+    """The joint track of TUM-kitchen poses ``k`` (:class:`~torchmocap.io.kitchen.KitchenPoses`
+    read from ``path``): columns reordered to the body parts ``names`` (default: ours), frame
+    rate from the time column (25 Hz if it has none)."""
+    names = list(BodyModel().tables.part_names) if names is None else names
+    missing = [n for n in names if n not in k.joint_names]
+    if missing:
+        raise FormatError(path, f"columns for the body parts {missing[:4]} are missing")
+    dt = np.diff(k.time)
+    fps = 1.0 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else 25.0
+    return JointTrack(k.positions[:, [k.joint_names.index(n) for n in names]], fps, str(path))
 
 
 def pelvis_offsets(model: BodyModel | None = None) -> np.ndarray:
@@ -135,6 +142,34 @@ def moving_frames(positions: np.ndarray, min_move: float = 0.02) -> np.ndarray:
             keep.append(t)
             last = positions[t]
     return np.array(keep, dtype=np.int64)
+
+
+class SnippetHistory:
+    """The online twin of :func:`moving_frames` + :func:`snippet`: the last ``s`` kept poses of
+    a sequence arriving frame by frame (a pose is kept when it moved at least ``min_move`` from
+    the last kept one) and the snippet they form."""
+
+    def __init__(self, s: int = 7, min_move: float = 0.02, offsets: np.ndarray | None = None):
+        self.s = int(s)
+        self.min_move = float(min_move)
+        self.offsets = pelvis_offsets() if offsets is None else offsets
+        self.kept: list[np.ndarray] = []
+
+    def push(self, joints: np.ndarray) -> bool:
+        """Offer one frame's joints ``(28, 3)``; returns whether it was kept."""
+        joints = np.asarray(joints, np.float64)
+        if self.kept and np.linalg.norm(joints - self.kept[-1], axis=-1).mean() < self.min_move:
+            return False
+        self.kept.append(joints)
+        del self.kept[:-self.s]
+        return True
+
+    def snippet(self) -> np.ndarray | None:
+        """The current snippet ``(s * 28 * 3,)`` (None before the first frame)."""
+        if not self.kept:
+            return None
+        h = np.asarray(self.kept)
+        return snippet(h, pelvis_rotations(h[-1:], self.offsets)[0], self.s)
 
 
 def snippet(history: np.ndarray, rotation: np.ndarray, s: int) -> np.ndarray:

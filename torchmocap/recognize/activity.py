@@ -24,7 +24,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 
 from ..errors import InputError
 from ..motion.graph import GraphSettings, MotionGraph
-from ..motion.snippets import JointTrack, pelvis_offsets, pelvis_rotations, snippet, track_snippets
+from ..motion.snippets import JointTrack, SnippetHistory, pelvis_offsets, track_snippets
 from . import hmm
 
 UNKNOWN = "unknown"
@@ -228,7 +228,8 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
     # -- online -----------------------------------------------------------------------------
     def reset(self, fps: float = 25.0) -> None:
         """Start a new online sequence (frame rate ``fps``) for :meth:`update`."""
-        self._online = {"fps": float(fps), "history": [], "alpha": {}}
+        self._online = {"history": SnippetHistory(self.s, self.min_move, self._offsets), "alpha": {},
+                        "hmm": {s: self._hmm(s, float(fps)) for s in self.streams_} if self.smoothing == "hmm" else {}}
 
     def update(self, positions: np.ndarray) -> dict[str, str]:
         """Label one new frame of joint positions ``(28, 3)`` online: {stream: label}."""
@@ -236,20 +237,15 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
         pos = np.asarray(positions, dtype=np.float64)
         if pos.shape != (28, 3):
             raise InputError(f"joint positions must be (28, 3), got {pos.shape}")
-        h = on["history"]
-        if not h or np.linalg.norm(pos - h[-1], axis=-1).mean() >= self.min_move:
-            h.append(pos)
-            del h[:-self.s]
-        R = pelvis_rotations(np.asarray(h[-1:]), self._offsets)[0]
-        q = snippet(np.asarray(h), R, self.s)[None]
+        on["history"].push(pos)
+        q = on["history"].snippet()[None]
         out = {}
         for stream in self.streams_:
             log_e = self._log_emissions(q, stream)[0]
             if self.smoothing == "none":
                 state = int(np.argmax(log_e))
             else:
-                log_a, log_start = self._hmm(stream, on["fps"])
-                on["alpha"][stream] = hmm.forward_step(on["alpha"].get(stream), log_e, log_a, log_start)
+                on["alpha"][stream] = hmm.forward_step(on["alpha"].get(stream), log_e, *on["hmm"][stream])
                 state = int(np.argmax(on["alpha"][stream]))
             out[stream] = self.classes_(stream)[state]
         return out

@@ -40,9 +40,9 @@ def find_sequences(root: str | Path) -> list[Path]:
 
 def _load(folder: Path):
     from ..io.kitchen import read_kitchen_sequence
-    from ..motion.snippets import JointTrack, load_joint_track
-    _, labels = read_kitchen_sequence(folder)             # checks that the instances agree
-    track = load_joint_track(folder)
+    from ..motion.snippets import JointTrack, kitchen_joint_track
+    poses, labels = read_kitchen_sequence(folder)         # checks that the instances agree
+    track = kitchen_joint_track(poses, folder / "poses.csv")
     return JointTrack(track.positions, track.fps, folder.name), {s: np.array(v) for s, v in labels.items()}
 
 
