@@ -2,6 +2,8 @@
 6.1.1) against obvious references."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -12,7 +14,8 @@ from torchmocap.errors import FormatError, InputError
 from torchmocap.motion.graph import GraphSettings, MotionGraph, load_graph
 from torchmocap.motion.index import SnippetIndex, brute_force_distances
 from torchmocap.motion.snippets import (JointTrack, load_joint_track, moving_frames, pelvis_offsets,
-                                        pelvis_rotations, snippet_distance, track_snippets)
+                                        pelvis_rotations, snippet_distance, snippet_rotations,
+                                        track_snippets)
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +41,42 @@ def test_snippets_ignore_where_and_which_way_the_motion_happens(model):
     _, sb, _ = track_snippets(b)
     assert sa.shape == sb.shape and sa.shape[1] == 7 * 28 * 3
     assert np.abs(sa - sb).max() < 1e-5
+
+
+def test_heading_frame_is_the_pelvis_frame_turned_about_the_vertical(model):
+    g = torch.Generator().manual_seed(3)
+    poses = torch.zeros(12, 87, dtype=torch.float64)
+    poses[:, :3] = torch.randn(12, 3, generator=g, dtype=torch.float64)
+    poses[:, 3] = (torch.rand(12, generator=g, dtype=torch.float64) - 0.5) * 2 * torch.pi   # heading only
+    pos = model(poses).translations.numpy()
+    off = pelvis_offsets(model)
+    # upright poses: the heading frame is the pelvis frame itself
+    assert np.allclose(snippet_rotations(pos, off, "heading"), pelvis_rotations(pos, off), atol=1e-9)
+    # a tilted pelvis: the heading frame keeps the null pose's vertical axis and stays a rotation
+    poses[:, 4:6] = (torch.rand(12, 2, generator=g, dtype=torch.float64) - 0.5) * 0.8
+    pos = model(poses).translations.numpy()
+    H = snippet_rotations(pos, off, "heading")
+    R0 = model(torch.zeros(1, 87, dtype=torch.float64)).rotations[0, 0].numpy()
+    up0 = R0.T @ np.array([0.0, 0.0, 1.0])                   # world up in the null pelvis frame
+    assert np.allclose(H @ up0, [0.0, 0.0, 1.0], atol=1e-9)
+    assert np.allclose(np.einsum("tab,tac->tbc", H, H), np.eye(3), atol=1e-9)
+    assert np.allclose(np.linalg.det(H), 1.0)
+    with pytest.raises(InputError, match="snippet frame"):
+        snippet_rotations(pos, off, "hips")
+
+
+def test_heading_snippets_are_less_sensitive_to_joint_noise(model):
+    """Centimetre joint noise (as in tracked output) tilts the recovered pelvis frame, which the
+    pelvis-frame snippet turns into large errors far from the pelvis; the heading frame does not."""
+    clean = JointTrack.from_poses(model, activity_poses(model, "wave", 80), 25.0)
+    rng = np.random.default_rng(4)
+    noisy = JointTrack(clean.positions + rng.normal(0, 0.01, clean.positions.shape), 25.0)
+    change = {}
+    for frame in ("heading", "pelvis"):
+        kept, a, _ = track_snippets(clean, min_move=0.0, frame=frame)
+        _, b, _ = track_snippets(noisy, min_move=0.0, frame=frame)
+        change[frame] = np.mean([snippet_distance(x, y) for x, y in zip(a, b)])
+    assert change["heading"] < 0.7 * change["pelvis"]
 
 
 def test_moving_frames_drop_poses_that_moved_less_than_2_cm():
@@ -112,7 +151,7 @@ def test_graph_incremental_insertion_matches_its_definition(model):
 
 
 def test_graph_save_load_round_trip_and_corrupt_files(model, tmp_path):
-    g = MotionGraph()
+    g = MotionGraph(GraphSettings(frame="heading"))
     t, lab = labelled_track(model, [("step", 3.0, 0.0), ("wave", 3.0, 0.0)])
     g.add_track(t, {"label": lab})
     path = tmp_path / "g.npz"
@@ -121,7 +160,14 @@ def test_graph_save_load_round_trip_and_corrupt_files(model, tmp_path):
     assert len(h) == len(g) and set(h.g.edges) == set(g.g.edges)
     assert np.allclose(h.index.data, g.index.data.astype(np.float32))
     assert h.labels_of(range(len(h)), "label") == g.labels_of(range(len(g)), "label")
-    assert h.settings == g.settings and h.sequence_fps == [25.0]
+    assert h.settings == g.settings and h.sequence_fps == [25.0] and h.settings.frame == "heading"
+    # a graph written before snippet frames existed has pelvis-frame snippets
+    d = dict(np.load(path))
+    meta = json.loads(str(d["meta"]))
+    del meta["settings"]["frame"]
+    d["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "old.npz", **d)
+    assert load_graph(tmp_path / "old.npz").settings.frame == "pelvis"
     (tmp_path / "bad.npz").write_bytes(b"not a graph")
     with pytest.raises(FormatError, match="bad.npz"):
         load_graph(tmp_path / "bad.npz")

@@ -280,10 +280,12 @@ def read_track_labels(path: str | Path, n: int, fps: float, *, label_fps: float 
 
 def learn_graph(poses: list, out: str | Path, *, labels: list | None = None, graph: str | Path | None = None,
                 s: int = 7, min_move: float = 0.02, eps_sn: float = 0.05, eps_tn: int = 25,
-                label_fps: float = 120.0, label_start: float = 0.0, progress: bool = True):
+                frame: str = "pelvis", label_fps: float = 120.0, label_start: float = 0.0,
+                progress: bool = True):
     """Build (or, with ``graph``, extend) a spatio-temporal neighbourhood graph from pose files
     (native .npz, our BVH, TUM-kitchen CSV or sequence folders, whose labels.csv is used) with
-    optional per-file labels; writes it to ``out`` and returns it."""
+    optional per-file labels; writes it to ``out`` and returns it.  The snippet settings apply
+    to a new graph; an extended one keeps its own."""
     from tqdm import tqdm
 
     from .errors import InputError
@@ -291,7 +293,7 @@ def learn_graph(poses: list, out: str | Path, *, labels: list | None = None, gra
     from .motion.snippets import load_joint_track
     if labels is not None and len(labels) != len(poses):
         raise InputError(f"{len(poses)} pose files but {len(labels)} label files")
-    g = load_graph(graph) if graph else MotionGraph(GraphSettings(s, min_move, eps_sn, eps_tn))
+    g = load_graph(graph) if graph else MotionGraph(GraphSettings(s, min_move, eps_sn, eps_tn, frame))
     for i, path in enumerate(tqdm(poses, desc="learning", unit="sequence", disable=not progress)):
         track = load_joint_track(path)
         lab_path = labels[i] if labels else (Path(path) / "labels.csv" if Path(path).is_dir() else None)

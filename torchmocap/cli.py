@@ -191,6 +191,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="spatial neighbourhood eps_sn, metres, eq 6.6 (default: %(default)s)")
     lg.add_argument("--eps-tn", type=int, default=25,
                     help="temporal neighbourhood eps_tn, frames, eq 6.7 (default: %(default)s)")
+    lg.add_argument("--frame", choices=["pelvis", "heading"], default="pelvis",
+                    help="snippet frame: the thesis's pelvis frame (default; best for the tracker's "
+                    "informed prediction) or the pelvis turned about the vertical only (heading: "
+                    "robust to the pelvis tilt errors of tracked joints, best for recognize)")
 
     rc = sub.add_parser("recognize", help="label the activities of every frame of a pose file",
                         description="Activity recognition with a labelled motion graph (thesis 6.1.3): "
@@ -298,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "learn":
             g = api.learn_graph(args.poses, args.out, labels=args.labels, graph=args.graph, s=args.snippet,
                                 min_move=args.min_move, eps_sn=args.eps_sn, eps_tn=args.eps_tn,
-                                label_fps=args.label_fps, label_start=args.label_start)
+                                frame=args.frame, label_fps=args.label_fps, label_start=args.label_start)
             ctn = sum(1 for _, _, e in g.g.edges(data=True) if e["kind"] == "ctn") // 2
             print(f"wrote {args.out}: {len(g)} vertices from {len(g.sequences)} sequences, {ctn} CTN links")
         elif args.command == "recognize":

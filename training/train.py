@@ -11,7 +11,7 @@ Pose files are anything :func:`torchmocap.motion.snippets.load_joint_track` read
 the data, the metrics on the test file, the graph counterpart's metrics and this command.
 
 Graph counterparts on the same split: for next_pose, the successor of the nearest training
-snippet (the graph's informed prediction, eq 6.11 being the identity in the pelvis frame), and
+snippet (the graph's informed prediction, eq 6.11 being the identity in the snippet frame), and
 that successor's motion added to the test snippet's newest pose, next to the "nothing moves"
 baseline (the MLP predicts that motion too); for activity, :class:`torchmocap.recognize.activity.ActivityRecognizer` (nearest snippet, HMM).
 """
@@ -33,6 +33,10 @@ from torchmocap.motion.snippets import load_joint_track, track_snippets
 from torchmocap.recognize.activity import UNKNOWN, ActivityRecognizer
 
 from .modules import fit_mlp
+
+#: snippet frame of each model: that of its graph counterpart (the tracker's motion graph for
+#: next_pose, the activity recognizer for activity; see torchmocap/motion/snippets.py)
+FRAME = {"next_pose": "pelvis", "activity": ActivityRecognizer().frame}
 
 
 def _joint_mm(a: np.ndarray, b: np.ndarray) -> float:
@@ -67,12 +71,12 @@ def activity(args, cfg) -> tuple[object, dict]:
     classes = sorted(str(c) for c in set(np.concatenate(labels)))
     X, y = [], []
     for t, lab in zip(tracks, labels):
-        _, sn, fv = track_snippets(t)
+        _, sn, fv = track_snippets(t, frame=FRAME["activity"])
         X.append(sn[fv])
         y.append(np.searchsorted(classes, lab))
     X, y = np.concatenate(X), np.concatenate(y)
     model = fit_mlp("activity", X, y, len(classes), cfg, progress=args.progress)
-    _, sn, fv = track_snippets(test)
+    _, sn, fv = track_snippets(test, frame=FRAME["activity"])
     with torch.no_grad():
         pred = np.array(classes)[model(torch.as_tensor(sn[fv])).argmax(1).numpy()]
     known = np.isin(truth, classes)
@@ -105,7 +109,8 @@ def main(argv=None) -> None:
     model, metrics = (next_pose if args.kind == "next_pose" else activity)(args, cfg)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"config": cfg, "metrics": metrics, "train": [str(p) for p in args.train], "test": str(args.test)}
+    meta = {"config": cfg, "metrics": metrics, "train": [str(p) for p in args.train], "test": str(args.test),
+            "snippet_frame": FRAME[args.kind]}
     if args.kind == "activity":
         meta["classes"] = metrics["classes"]
     save_checkpoint(out, model, args.kind, meta)

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import FormatError, InputError
 from .index import SnippetIndex
-from .snippets import N_JOINTS, JointTrack, track_snippets
+from .snippets import FRAMES, N_JOINTS, JointTrack, track_snippets
 
 FORMAT = "torchmocap-motion-graph-1"
 
@@ -35,15 +35,18 @@ FORMAT = "torchmocap-motion-graph-1"
 class GraphSettings:
     """s: poses per snippet (7); min_move: metres a pose must move to be kept (0.02);
     eps_sn: spatial neighbourhood threshold of eq 6.6 in metres (0.05); eps_tn: temporal
-    neighbourhood in frames, eq 6.7 (25)."""
+    neighbourhood in frames, eq 6.7 (25); frame: the snippet frame (the thesis's ``"pelvis"``,
+    best for informed prediction, or ``"heading"``, best for recognising tracked motion; see
+    :mod:`.snippets`)."""
 
     s: int = 7
     min_move: float = 0.02
     eps_sn: float = 0.05
     eps_tn: int = 25
+    frame: str = "pelvis"
 
     def __post_init__(self):
-        if self.s < 1 or self.min_move < 0 or self.eps_sn <= 0 or self.eps_tn < 0:
+        if self.s < 1 or self.min_move < 0 or self.eps_sn <= 0 or self.eps_tn < 0 or self.frame not in FRAMES:
             raise InputError(f"invalid graph settings {self}")
 
     @property
@@ -140,7 +143,7 @@ class MotionGraph:
                 if len(lab) != len(track):
                     raise InputError(f"{track.name}: {len(lab)} labels in stream {stream!r} for "
                                      f"{len(track)} frames")
-        kept, snips, _ = track_snippets(track, st.s, st.min_move)
+        kept, snips, _ = track_snippets(track, st.s, st.min_move, frame=st.frame)
         seq = self.new_sequence(name or track.name, track.fps)
         labs = [{s: str(v[f]) for s, v in labels.items()} if labels else None for f in kept]
         ids = self._insert(snips, np.asarray(track.positions)[kept], seq, kept.tolist(), labs, None,
@@ -216,7 +219,7 @@ def load_graph(path: str | Path) -> MotionGraph:
     if meta.get("format") != FORMAT:
         raise FormatError(path, f"format {meta.get('format')!r}, expected {FORMAT!r}")
     try:
-        settings = GraphSettings(**meta["settings"])
+        settings = GraphSettings(**meta["settings"])   # files without "frame" predate it: pelvis
     except TypeError as e:
         raise FormatError(path, f"bad settings: {e}") from None
     V = len(seq)

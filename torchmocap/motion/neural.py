@@ -1,9 +1,9 @@
 """Neural motion models over motion snippets, the learned counterparts of the graph
 (``training/`` trains them with Lightning; loading needs only torch).
 
-:class:`SnippetMLP` maps a snippet ``(s * 28 * 3,)`` (eqs 6.1-6.4, metres, pelvis frame of its
-newest pose) to either the motion to the next kept pose, i.e. that pose's 28 joints minus the
-newest pose's joints, in the pelvis frame (``kind = "next_pose"``, 84 outputs; add them to the
+:class:`SnippetMLP` maps a snippet ``(s * 28 * 3,)`` (eqs 6.1-6.4, metres, the snippet frame of
+its newest pose, :mod:`.snippets`) to either the motion to the next kept pose, i.e. that pose's 28
+joints minus the newest pose's joints, in that frame (``kind = "next_pose"``, 84 outputs; add them to the
 newest pose, :func:`newest_pose`), or class logits (``kind = "activity"``).  Inputs are standardised
 with the training set's mean and std, stored with the weights.
 """
@@ -41,13 +41,14 @@ class SnippetMLP(nn.Module):
         return self.net((x - self.mean) / self.std)
 
 
-def next_pose_pairs(track: JointTrack, s: int = 7, min_move: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+def next_pose_pairs(track: JointTrack, s: int = 7, min_move: float = 0.02,
+                    frame: str = "pelvis") -> tuple[np.ndarray, np.ndarray]:
     """``(snippets (K-1, d), targets (K-1, 84))``: every kept frame's snippet and the next kept
-    pose's joints in the pelvis frame of the snippet's newest pose (metres)."""
-    from .snippets import pelvis_offsets, pelvis_rotations
-    kept, snips, _ = track_snippets(track, s, min_move)
+    pose's joints in the snippet frame of the snippet's newest pose (metres)."""
+    from .snippets import pelvis_offsets, snippet_rotations
+    kept, snips, _ = track_snippets(track, s, min_move, frame=frame)
     pos = np.asarray(track.positions, np.float64)[kept]
-    R = pelvis_rotations(pos, pelvis_offsets())
+    R = snippet_rotations(pos, pelvis_offsets(), frame)
     nxt = np.einsum("tja,tab->tjb", pos[1:] - pos[:-1, :1], R[:-1])       # R_t^T (p_{t+1} - o_t)
     return snips[:-1], nxt.reshape(len(nxt), N_JOINTS * 3).astype(np.float32)
 

@@ -29,7 +29,7 @@ from ..body import BodyModel
 from ..body.rotations import euler_to_matrix, matrix_to_euler
 from ..errors import InputError
 from .graph import MotionGraph
-from .snippets import SnippetHistory, pelvis_offsets
+from .snippets import SnippetHistory, null_pelvis_rotation, pelvis_offsets
 
 MODES = ("uninformed", "informed", "still")
 
@@ -76,7 +76,8 @@ class MotionPredictor:
         with torch.no_grad():
             self._base = model(torch.zeros(1, model.full_dim, dtype=torch.float64)).rotations[0, 0]
         st = graph.settings
-        self._history = SnippetHistory(st.s, st.min_move, pelvis_offsets(model))   # recent estimates
+        self._history = SnippetHistory(st.s, st.min_move, pelvis_offsets(model), st.frame,
+                                       null_pelvis_rotation(model))     # recent estimates
         self._pending: list[dict] = []             # vertices waiting for the delay
         self._last_vertex: int | None = None       # the vertex a new one links to
         self._previous_mode = "uninformed"

@@ -1,12 +1,27 @@
-"""Motion snippets (thesis 6.1.1, eqs 6.1-6.5): short joint-position histories in the pelvis
-frame of their newest pose.
+"""Motion snippets (thesis 6.1.1, eqs 6.1-6.5): short joint-position histories in a body frame
+of their newest pose.
 
 Everything here works on joint tracks, ``positions (T, 28, 3)`` of the 28 part origins in world
-metres, whatever the source (our pose files through forward kinematics, our BVH, TUM-kitchen
-CSV).  The pelvis frame H_BEC of every pose is recovered from the joints themselves: BEC's
-children ULW, OSL and OSR sit at fixed offsets in the pelvis frame, so the rotation that maps
-those offsets onto the observed vectors (Kabsch) is R_BEC, exactly for our skeleton and as a
-best fit for others.
+metres (z up), whatever the source (our pose files through forward kinematics, our BVH,
+TUM-kitchen CSV).  The pelvis frame H_BEC of every pose is recovered from the joints themselves:
+BEC's children ULW, OSL and OSR sit at fixed offsets in the pelvis frame, so the rotation that
+maps those offsets onto the observed vectors (Kabsch) is R_BEC, exactly for our skeleton and as
+a best fit for others.
+
+Two snippet frames (:data:`FRAMES`), origin the pelvis joint either way:
+  ``"pelvis"``   the thesis's frame, R_BEC itself (eqs 6.1-6.4); the default here and of motion
+                 graphs, whose informed predictions it serves better (see below);
+  ``"heading"``  R_BEC's rotation about the vertical only: the null pose's pelvis frame turned
+                 to the pelvis's heading; the default of activity recognition.  The pelvis orientation recovered from
+                 tracked joints is noisy (its three children are 10-20 cm from it, so 1 cm of
+                 joint error tilts it by several degrees, which moves a hand a metre away by
+                 5 cm or more); a gravity-aligned frame keeps the torso's lean in the joint
+                 positions instead of in the frame.  Measured on the CMU exercise sessions
+                 (benchmarks/activity_eval.py): cross-subject recognition on tracked joints
+                 8.5 % -> 49 %, same subject 93.8 % -> 95 %.  For the tracker's informed
+                 prediction (benchmarks/informed_eval.py, 13_30 with the graph of tracked
+                 13_29) it matched more frames (71.8 % instead of 70.0 %) but predicted worse
+                 motion: +7.7 mm joint error against uninformed tracking instead of +2.6 mm.
 """
 from __future__ import annotations
 
@@ -23,6 +38,8 @@ from ..errors import FormatError, InputError
 N_JOINTS = 28
 #: children of the pelvis whose offsets fix its orientation
 FRAME_JOINTS = ("ULW", "OSL", "OSR")
+#: snippet frames (see the module docstring)
+FRAMES = ("pelvis", "heading")
 
 
 @dataclass(frozen=True)
@@ -131,6 +148,36 @@ def pelvis_rotations(positions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return np.einsum("tba,tb,tcb->tac", Vt, D, U)       # R = V diag(1,1,d) U^T
 
 
+def null_pelvis_rotation(model: BodyModel | None = None) -> np.ndarray:
+    """``(3, 3)`` R_BEC of the null pose (the body standing upright)."""
+    model = model or BodyModel()
+    with torch.no_grad():
+        return model(torch.zeros(1, model.full_dim, dtype=torch.float64)).rotations[0, 0].numpy()
+
+
+def check_frame(frame: str) -> str:
+    if frame not in FRAMES:
+        raise InputError(f"unknown snippet frame {frame!r}; choose one of {FRAMES}")
+    return frame
+
+
+def snippet_rotations(positions: np.ndarray, offsets: np.ndarray, frame: str = "pelvis",
+                      null: np.ndarray | None = None) -> np.ndarray:
+    """``(T, 3, 3)`` snippet frames (axes as columns, world coordinates) of ``positions
+    (T, 28, 3)``: R_BEC (``"pelvis"``) or ``Rz(yaw) R0`` (``"heading"``), R0 the null pose's
+    R_BEC (``null``, default our body's) and yaw the twist about z of R_BEC R0^T."""
+    R = pelvis_rotations(positions, offsets)
+    if check_frame(frame) == "pelvis":
+        return R
+    R0 = null_pelvis_rotation() if null is None else null
+    rel = R @ R0.T
+    yaw = np.arctan2(rel[:, 1, 0] - rel[:, 0, 1], rel[:, 0, 0] + rel[:, 1, 1])
+    c, s = np.cos(yaw), np.sin(yaw)
+    Rz = np.zeros((len(yaw), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    return Rz @ R0
+
+
 def moving_frames(positions: np.ndarray, min_move: float = 0.02) -> np.ndarray:
     """Indices of the frames kept for snippets: the first, then every frame whose mean joint
     distance to the last kept frame is at least ``min_move`` metres (thesis 6.1.1: poses that
@@ -149,10 +196,13 @@ class SnippetHistory:
     a sequence arriving frame by frame (a pose is kept when it moved at least ``min_move`` from
     the last kept one) and the snippet they form."""
 
-    def __init__(self, s: int = 7, min_move: float = 0.02, offsets: np.ndarray | None = None):
+    def __init__(self, s: int = 7, min_move: float = 0.02, offsets: np.ndarray | None = None,
+                 frame: str = "pelvis", null: np.ndarray | None = None):
         self.s = int(s)
         self.min_move = float(min_move)
         self.offsets = pelvis_offsets() if offsets is None else offsets
+        self.frame = check_frame(frame)
+        self.null = null_pelvis_rotation() if null is None else null
         self.kept: list[np.ndarray] = []
 
     def push(self, joints: np.ndarray) -> bool:
@@ -169,13 +219,13 @@ class SnippetHistory:
         if not self.kept:
             return None
         h = np.asarray(self.kept)
-        return snippet(h, pelvis_rotations(h[-1:], self.offsets)[0], self.s)
+        return snippet(h, snippet_rotations(h[-1:], self.offsets, self.frame, self.null)[0], self.s)
 
 
 def snippet(history: np.ndarray, rotation: np.ndarray, s: int) -> np.ndarray:
     """Eqs 6.1-6.4: ``(s * 28 * 3,)`` float32 joint positions of the last ``s`` poses of
     ``history (n, 28, 3)`` (oldest first; padded with the oldest when n < s) relative to the
-    pelvis frame (``rotation (3, 3)``, origin the pelvis joint) of the newest pose."""
+    snippet frame (``rotation (3, 3)``, origin the pelvis joint) of the newest pose."""
     if len(history) >= s:
         h = history[-s:]
     else:
@@ -185,8 +235,9 @@ def snippet(history: np.ndarray, rotation: np.ndarray, s: int) -> np.ndarray:
 
 
 def track_snippets(track: JointTrack, s: int = 7, min_move: float = 0.02,
-                   offsets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Snippets of a whole track.
+                   offsets: np.ndarray | None = None,
+                   frame: str = "pelvis") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Snippets of a whole track in the snippet ``frame`` (:data:`FRAMES`).
 
     Returns ``kept (K,)`` the frames kept by :func:`moving_frames`, ``vertex_snippets (K, d)``
     the snippet of every kept frame over the kept history, and ``frame_vertex (T,)`` for every
@@ -196,7 +247,7 @@ def track_snippets(track: JointTrack, s: int = 7, min_move: float = 0.02,
         raise InputError(f"snippet length s must be >= 1, got {s}")
     pos = np.asarray(track.positions, dtype=np.float64)
     kept = moving_frames(pos, min_move)
-    R = pelvis_rotations(pos[kept], pelvis_offsets() if offsets is None else offsets)
+    R = snippet_rotations(pos[kept], pelvis_offsets() if offsets is None else offsets, frame)
     hist = pos[kept]
     snips = np.stack([snippet(hist[max(0, i - s + 1):i + 1], R[i], s) for i in range(len(kept))])
     frame_vertex = np.searchsorted(kept, np.arange(len(pos)), side="right") - 1

@@ -65,6 +65,8 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
         smoothing: ``"hmm"`` or ``"none"``.
         temperature: metres; softness of the emission scores.
         unknown_share: probability of going to ``unknown`` when an activity ends.
+        frame: snippet frame, ``"heading"`` (default) or the thesis's ``"pelvis"``
+            (:mod:`torchmocap.motion.snippets`).
 
     ``fit(X, y)``: X a list of :class:`JointTrack`, y per track a ``(T,)`` label sequence or a
     dict {stream: (T,) labels}.  ``predict(track)`` -> ``(T,)`` labels (``stream=`` picks one of
@@ -75,7 +77,7 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
 
     def __init__(self, s: int = 7, min_move: float = 0.02, eps_sn: float = 0.05, eps_tn: int = 25,
                  relax: float = 2.0, k: int = 32, smoothing: str = "hmm", temperature: float = 0.02,
-                 unknown_share: float = 0.1):
+                 unknown_share: float = 0.1, frame: str = "heading"):
         self.s = s
         self.min_move = min_move
         self.eps_sn = eps_sn
@@ -85,12 +87,13 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
         self.smoothing = smoothing
         self.temperature = temperature
         self.unknown_share = unknown_share
+        self.frame = frame
 
     # -- training ---------------------------------------------------------------------------
     def fit(self, X: list[JointTrack], y: list) -> "ActivityRecognizer":
         if self.smoothing not in SMOOTHING:
             raise InputError(f"smoothing must be one of {SMOOTHING}, got {self.smoothing!r}")
-        self.graph_ = MotionGraph(GraphSettings(self.s, self.min_move, self.eps_sn, self.eps_tn))
+        self.graph_ = MotionGraph(GraphSettings(self.s, self.min_move, self.eps_sn, self.eps_tn, self.frame))
         self.streams_: dict[str, _Stream] = {}
         self._fps: list[float] = []
         self._train_labels: dict[str, list[np.ndarray]] = {}
@@ -133,7 +136,7 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
         HMM statistics come from the labels of its vertices, each covering the frames up to
         the next vertex of its sequence."""
         st = graph.settings
-        rec = cls(s=st.s, min_move=st.min_move, eps_sn=st.eps_sn, eps_tn=st.eps_tn, **params)
+        rec = cls(s=st.s, min_move=st.min_move, eps_sn=st.eps_sn, eps_tn=st.eps_tn, frame=st.frame, **params)
         if len(graph) == 0:
             raise InputError("the motion graph is empty")
         streams = sorted(graph.g.nodes[0]["labels"])
@@ -195,7 +198,7 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
         return log_a, np.log(prior / prior.sum())
 
     def _frame_snippets(self, track: JointTrack) -> np.ndarray:
-        _, snips, frame_vertex = track_snippets(track, self.s, self.min_move)
+        _, snips, frame_vertex = track_snippets(track, self.s, self.min_move, frame=self.frame)
         return snips[frame_vertex]
 
     def predict_proba(self, track: JointTrack, stream: str | None = None) -> np.ndarray:
@@ -228,7 +231,7 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
     # -- online -----------------------------------------------------------------------------
     def reset(self, fps: float = 25.0) -> None:
         """Start a new online sequence (frame rate ``fps``) for :meth:`update`."""
-        self._online = {"history": SnippetHistory(self.s, self.min_move, self._offsets), "alpha": {},
+        self._online = {"history": SnippetHistory(self.s, self.min_move, self._offsets, self.frame), "alpha": {},
                         "hmm": {s: self._hmm(s, float(fps)) for s in self.streams_} if self.smoothing == "hmm" else {}}
 
     def update(self, positions: np.ndarray) -> dict[str, str]:
