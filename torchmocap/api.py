@@ -247,6 +247,27 @@ def parse_frames(text: str | None) -> tuple[int, int | None]:
     return start, stop
 
 
+def calibrate_cameras(videos: list, board: str | Path, out: str | Path, *, intrinsics: str | Path | None = None,
+                      reference: int = 0, names: list[str] | None = None, step: int = 1, fmt: str | None = None,
+                      progress: bool = True):
+    """Calibrate cameras from synchronised ChArUco videos (see ``torchmocap calibrate --help``);
+    writes the calibration to ``out`` and ``<out>.report.json``; returns the
+    :class:`~.calibrate.solve.CalibrationReport`."""
+    import json
+
+    from .calibrate.board import BoardSpec
+    from .calibrate.solve import calibrate
+    from .io.calibration import load_cameras, save_cameras
+    given = load_cameras(intrinsics) if intrinsics else None
+    cams, report = calibrate(list(videos), BoardSpec.from_toml(board), intrinsics=given, reference=reference,
+                             names=names, step=step, progress=progress)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_cameras(out, cams, fmt)
+    out.with_name(out.name + ".report.json").write_text(json.dumps(report.as_dict(), indent=2) + "\n")
+    return report
+
+
 def track_dataset(dataset: str | Path, out: str | Path, *, frames: str | None = None, resume: bool = False,
                   progress: bool = True, **options):
     """Track a dataset (see ``torchmocap track --help``); returns a :class:`~.track.run.TrackSummary`."""

@@ -63,6 +63,25 @@ def _parser() -> argparse.ArgumentParser:
     k.add_argument("--format", choices=["toml", "caliscope", "opencv"],
                    help="output format (default: from the extension)")
 
+    cb = sub.add_parser("calibrate", help="calibrate cameras from synchronised videos of a ChArUco board",
+                        description="Detects the ChArUco board (also its mirrored back, for double-sided "
+                        "boards) in every frame, computes each camera's intrinsics (unless --intrinsics), "
+                        "the board poses, chains the cameras breadth-first from the reference camera "
+                        "(the world frame) and bundle-adjusts all poses.  Writes the calibration and "
+                        "OUT.report.json (frames with the board, reprojection RMS per camera).")
+    cb.add_argument("videos", nargs="+", help="one synchronised video file or image folder per camera")
+    cb.add_argument("--board", required=True, help="board definition (caliscope charuco.toml: columns, "
+                    "rows, square_size_override_cm or board_width + units, aruco_scale, dictionary, inverted)")
+    cb.add_argument("--out", required=True, help="calibration file to write (.toml: aniposelib/Pose2Sim)")
+    cb.add_argument("--format", choices=["toml", "caliscope", "opencv"],
+                    help="output format (default: from the extension)")
+    cb.add_argument("--intrinsics", help="calibration file whose cameras (in video order) supply K and "
+                    "distortion; only the extrinsics are solved")
+    cb.add_argument("--reference", type=int, default=0,
+                    help="index of the camera whose frame is the world (default: %(default)s)")
+    cb.add_argument("--names", nargs="+", help="camera names (default: the video file names)")
+    cb.add_argument("--step", type=int, default=1, help="use every STEP-th frame (default: %(default)s)")
+
     g = sub.add_parser("rig", help="write a virtual camera rig as a calibration file",
                        description="Cameras on a circle at ground level (>= 30 deg apart, none "
                        "opposite) or in the ceiling corners of a room, aimed at the subject.")
@@ -268,6 +287,19 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "calib":
             n = api.convert_calibration(args.source, args.out, args.format)
             print(f"wrote {n} cameras to {args.out}")
+        elif args.command == "calibrate":
+            report = api.calibrate_cameras(args.videos, args.board, args.out, intrinsics=args.intrinsics,
+                                           reference=args.reference, names=args.names, step=args.step,
+                                           fmt=args.format)
+            print(f"wrote {len(report.frames_seen)} cameras to {args.out} (world = camera "
+                  f"{list(report.frames_seen)[args.reference]}; {report.shared_frames} frames seen by "
+                  "two or more cameras)")
+            for name, rms in report.reprojection_rms.items():
+                print(f"  {name}: board in {report.frames_seen[name]} frames, reprojection RMS {rms:.2f} px"
+                      + ("" if report.intrinsic_rms[name] is None
+                         else f", intrinsic RMS {report.intrinsic_rms[name]:.2f} px"))
+            for note in report.notes:
+                print("  note: " + note)
         elif args.command == "rig":
             n = api.make_rig(args.out, args.kind, args.n, args.width, args.height, args.format)
             print(f"wrote {n} cameras to {args.out}")
