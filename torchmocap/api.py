@@ -268,6 +268,19 @@ def calibrate_cameras(videos: list, board: str | Path, out: str | Path, *, intri
     return report
 
 
+def segment_footage(videos: list, calibration: str | Path, out: str | Path, *, method: str = "codebook",
+                    background: list | None = None, learn_frames: int = 50, frames: str | None = None,
+                    offsets: list[int] | None = None, scale: float = 1.0, shadows: bool = True,
+                    min_area: int = 50, progress: bool = True) -> dict:
+    """Foreground masks of synchronised camera footage (see ``torchmocap segment --help``)."""
+    from .segment.run import SegmentOptions, segment
+    start, stop = parse_frames(frames)
+    opts = SegmentOptions(method=method, start=start, stop=stop, scale=scale,
+                          offsets=tuple(offsets) if offsets else None, learn_frames=learn_frames,
+                          shadows=shadows, min_area=min_area)
+    return segment(list(videos), calibration, out, opts, background=background, progress=progress)
+
+
 def track_dataset(dataset: str | Path, out: str | Path, *, frames: str | None = None, resume: bool = False,
                   progress: bool = True, **options):
     """Track a dataset (see ``torchmocap track --help``); returns a :class:`~.track.run.TrackSummary`."""

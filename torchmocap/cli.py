@@ -82,6 +82,30 @@ def _parser() -> argparse.ArgumentParser:
     cb.add_argument("--names", nargs="+", help="camera names (default: the video file names)")
     cb.add_argument("--step", type=int, default=1, help="use every STEP-th frame (default: %(default)s)")
 
+    sg = sub.add_parser("segment", help="foreground masks from camera footage (a mask folder for track)",
+                        description="Learns a background model per camera (the codebook model of Kim et al., "
+                        "or OpenCV's MOG2) from empty-scene recordings (--background) or from the first "
+                        "--learn-frames frames of the footage, segments every frame, suppresses cast "
+                        "shadows, cleans the masks (opening, closing, small components) and writes "
+                        "OUT/cameras.toml + OUT/masks/<cam>/NNNNNN.png.  Masks already written with the "
+                        "same settings are kept (a re-run only fills in what is missing).")
+    sg.add_argument("videos", nargs="+", help="one synchronised video file or image folder per camera, "
+                    "in the order of the calibration's cameras")
+    sg.add_argument("--calibration", required=True, help="calibration of the cameras at the footage's resolution")
+    sg.add_argument("--out", required=True, help="mask folder to write")
+    sg.add_argument("--method", choices=["codebook", "mog2"], default="codebook",
+                    help="background model (default: %(default)s)")
+    sg.add_argument("--background", nargs="+", help="empty-scene recordings, one per camera (default: "
+                    "learn from the footage's first frames; the subject must move through them)")
+    sg.add_argument("--learn-frames", type=int, default=50, help="frames to learn from (default: %(default)s)")
+    sg.add_argument("--frames", help="frame range START:STOP of the footage (after the offsets)")
+    sg.add_argument("--offsets", nargs="+", type=int, help="per camera: frames to skip to synchronise it")
+    sg.add_argument("--scale", type=float, default=1.0,
+                    help="resize factor: masks and calibration at this fraction of the footage's size")
+    sg.add_argument("--no-shadows", action="store_true", help="keep shadow-like pixels as foreground")
+    sg.add_argument("--min-area", type=int, default=50,
+                    help="drop foreground components smaller than this many pixels (default: %(default)s)")
+
     g = sub.add_parser("rig", help="write a virtual camera rig as a calibration file",
                        description="Cameras on a circle at ground level (>= 30 deg apart, none "
                        "opposite) or in the ceiling corners of a room, aimed at the subject.")
@@ -300,6 +324,13 @@ def main(argv: list[str] | None = None) -> int:
                          else f", intrinsic RMS {report.intrinsic_rms[name]:.2f} px"))
             for note in report.notes:
                 print("  note: " + note)
+        elif args.command == "segment":
+            s = api.segment_footage(args.videos, args.calibration, args.out, method=args.method,
+                                    background=args.background, learn_frames=args.learn_frames,
+                                    frames=args.frames, offsets=args.offsets, scale=args.scale,
+                                    shadows=not args.no_shadows, min_area=args.min_area)
+            print(f"wrote {s['frames']} frames of masks for {len(s['cameras'])} cameras to {s['out']} "
+                  f"(track it with: torchmocap track {s['out']} OUT --fps <frame rate> --init ...)")
         elif args.command == "rig":
             n = api.make_rig(args.out, args.kind, args.n, args.width, args.height, args.format)
             print(f"wrote {n} cameras to {args.out}")

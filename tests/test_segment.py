@@ -1,0 +1,154 @@
+"""Foreground segmentation of camera footage: background models on a synthetic scene with a
+known moving foreground and a cast shadow, the segmentation job (mask folder, caching, scaling,
+offsets) and bad input."""
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from torchmocap.cameras.camera import Camera
+from torchmocap.errors import InputError
+from torchmocap.io.calibration import write_toml_calibration
+from torchmocap.io.masks import open_dataset
+from torchmocap.segment.background import CodebookBackground, MOG2Background, clean_mask
+from torchmocap.segment.run import SegmentOptions, segment
+from torchmocap.segment.video import FrameSource
+
+W, H = 160, 120
+
+
+def _scene(t: int, rng: np.random.Generator, background: np.ndarray):
+    """Frame t: the textured background with camera noise, a 'person' box moving right (t >= 0)
+    and its shadow on the floor (darkened background, same colour); returns (image, person, shadow)."""
+    img = background.astype(np.float32) + rng.normal(0, 2.0, background.shape)
+    person = np.zeros((H, W), bool)
+    shadow = np.zeros((H, W), bool)
+    if t >= 0:
+        x0 = 20 + 3 * t
+        person[30:95, x0:x0 + 25] = True
+        shadow[95:110, x0 + 5:x0 + 45] = True
+        img[shadow] *= 0.6
+        img[person] = (40, 170, 220)
+    return np.clip(img, 0, 255).astype(np.uint8), person, shadow
+
+
+@pytest.fixture(scope="module")
+def background():
+    rng = np.random.default_rng(0)
+    base = cv2.GaussianBlur(rng.uniform(40, 200, (H, W, 3)).astype(np.float32), (0, 0), 3)
+    return base
+
+
+def _iou(a, b):
+    return (a & b).sum() / max((a | b).sum(), 1)
+
+
+@pytest.mark.parametrize("model", [CodebookBackground(), MOG2Background()], ids=["codebook", "mog2"])
+def test_background_models_find_the_person_and_not_its_shadow(model, background):
+    rng = np.random.default_rng(1)
+    model.fit(_scene(-1, rng, background)[0] for _ in range(40))
+    ious, shadow_fg = [], []
+    for t in range(10):
+        img, person, shadow = _scene(t, rng, background)
+        m = clean_mask(model.apply(img))
+        ious.append(_iou(m, person))
+        shadow_fg.append((m & shadow).sum() / shadow.sum())
+    assert min(ious) > 0.9, ious
+    assert max(shadow_fg) < 0.1, shadow_fg
+
+
+def test_codebook_drops_what_was_not_background_for_long(background):
+    rng = np.random.default_rng(2)
+    cb = CodebookBackground(shadows=False)
+    # a box standing in the first 10 of 40 training frames is not kept as background
+    frames = [_scene(0, rng, background)[0] for _ in range(10)] + [_scene(-1, rng, background)[0] for _ in range(30)]
+    cb.fit(frames)
+    img, person, shadow = _scene(0, rng, background)
+    assert _iou(clean_mask(cb.apply(img)), person | shadow) > 0.9      # shadows are foreground here
+    with pytest.raises(InputError, match="not trained"):
+        CodebookBackground().apply(img)
+
+
+def _write_camera(folder, frames):
+    folder.mkdir(parents=True)
+    for i, f in enumerate(frames):
+        cv2.imwrite(str(folder / f"{i:04d}.png"), f)
+
+
+def test_segment_job_writes_a_trackable_mask_folder_and_caches(tmp_path, background):
+    rng = np.random.default_rng(3)
+    frames = [_scene(-1, rng, background)[0] for _ in range(20)] + [_scene(t, rng, background)[0] for t in range(8)]
+    for c in ("a", "b"):
+        # camera b started recording 2 frames earlier: offset 2 aligns it
+        _write_camera(tmp_path / c, ([frames[0]] * 2 if c == "b" else []) + frames)
+    K = np.array([[150.0, 0, 79.5], [0, 150, 59.5], [0, 0, 1]])
+    cams = [Camera(c, K, np.zeros(5), np.eye(3), np.array([0.0, 0.0, 3.0]), (W, H)) for c in ("a", "b")]
+    write_toml_calibration(tmp_path / "cams.toml", cams)
+    opts = SegmentOptions(start=20, learn_frames=20, scale=0.5, offsets=(0, 2))
+    out = tmp_path / "masks_out"
+    s = segment([tmp_path / "a", tmp_path / "b"], tmp_path / "cams.toml", out, opts, progress=False)
+    assert s["frames"] == 8 and s["size"] == [[80, 60], [80, 60]]
+    data = open_dataset(out)
+    assert len(data) == 8 and data.cameras[0].size == (80, 60)
+    fa, fb = data.foreground(3)
+    person = cv2.resize(_scene(3, rng, background)[1].astype(np.uint8), (80, 60), interpolation=cv2.INTER_NEAREST) > 0
+    assert _iou(fa, person) > 0.8 and np.array_equal(fa, fb)
+    # cached: a deleted mask is recomputed, the others are kept as they are
+    keep = (out / "masks" / "a" / "000001.png").stat().st_mtime_ns
+    (out / "masks" / "a" / "000005.png").unlink()
+    segment([tmp_path / "a", tmp_path / "b"], tmp_path / "cams.toml", out, opts, progress=False)
+    assert (out / "masks" / "a" / "000005.png").exists()
+    assert (out / "masks" / "a" / "000001.png").stat().st_mtime_ns == keep
+    assert json.loads((out / "segment.json").read_text())["method"] == "codebook"
+    with pytest.raises(InputError, match="other settings"):
+        segment([tmp_path / "a", tmp_path / "b"], tmp_path / "cams.toml", out,
+                SegmentOptions(start=20, learn_frames=20, scale=0.5, offsets=(0, 2), method="mog2"), progress=False)
+
+
+def test_bad_segmentation_input(tmp_path, background):
+    rng = np.random.default_rng(4)
+    _write_camera(tmp_path / "a", [_scene(-1, rng, background)[0] for _ in range(5)])
+    cams = [Camera("a", np.diag([100.0, 100.0, 1.0]), np.zeros(5), np.eye(3), np.zeros(3), (W + 1, H))]
+    write_toml_calibration(tmp_path / "c.toml", cams)
+    with pytest.raises(InputError, match="161x120"):
+        segment([tmp_path / "a"], tmp_path / "c.toml", tmp_path / "o", progress=False)
+    with pytest.raises(InputError, match="has 1 cameras but 2 inputs"):
+        segment([tmp_path / "a", tmp_path / "a"], tmp_path / "c.toml", tmp_path / "o", progress=False)
+    with pytest.raises(InputError, match="past its 5 frames"):
+        FrameSource(tmp_path / "a", offset=5)
+    with pytest.raises(FileNotFoundError):
+        FrameSource(tmp_path / "missing.mp4")
+    (tmp_path / "bad.mp4").write_bytes(b"not a video")
+    with pytest.raises(InputError, match="bad.mp4"):
+        FrameSource(tmp_path / "bad.mp4")
+
+
+def test_video_files_are_read_like_image_folders(tmp_path, background):
+    rng = np.random.default_rng(5)
+    frames = [_scene(t, rng, background)[0] for t in range(6)]
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25, (W, H))
+    if not w.isOpened():
+        pytest.skip("this OpenCV build cannot write MJPG")
+    for f in frames:
+        w.write(f)
+    w.release()
+    src = FrameSource(path, offset=2)
+    got = list(src.read())
+    assert src.frames == 4 and len(got) == 4
+    assert np.abs(got[0].astype(int) - frames[2]).mean() < 8          # lossy codec
+
+
+def test_segment_command(tmp_path, background):
+    from torchmocap.cli import main
+    rng = np.random.default_rng(6)
+    _write_camera(tmp_path / "a", [_scene(t - 12, rng, background)[0] for t in range(16)])
+    write_toml_calibration(tmp_path / "c.toml", [Camera("a", np.diag([150.0, 150.0, 1.0]), np.zeros(5), np.eye(3),
+                                                         np.array([0.0, 0.0, 3.0]), (W, H))])
+    assert main(["segment", str(tmp_path / "a"), "--calibration", str(tmp_path / "c.toml"), "--out",
+                 str(tmp_path / "o"), "--learn-frames", "12", "--frames", "12:16", "--method", "mog2"]) == 0
+    data = open_dataset(tmp_path / "o")
+    assert len(data) == 4 and _iou(data.foreground(0)[0], _scene(0, rng, background)[1]) > 0.9

@@ -1,0 +1,89 @@
+"""The segmentation job: synchronised camera inputs + calibration -> a mask folder that
+``torchmocap track`` reads (:mod:`torchmocap.io.masks`)::
+
+    OUT/cameras.toml             the calibration, scaled to the segmented resolution
+    OUT/masks/<cam>/NNNNNN.png   foreground masks
+    OUT/segment.json             the settings; a re-run with the same settings keeps every mask
+                                 already written (masks are cached), other settings are refused
+
+The background model learns from ``background`` inputs (empty-scene recordings, one per camera)
+or, without them, from the first ``learn_frames`` frames of the inputs themselves (the subject
+must then move through them; shown in the summary).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from ..errors import InputError
+from ..io.calibration import load_cameras, write_toml_calibration
+from ..io.scene import frame_name, write_mask
+from .background import METHODS, clean_mask, make_background
+from .video import open_sources
+
+
+@dataclass(frozen=True)
+class SegmentOptions:
+    """See ``torchmocap segment --help``."""
+
+    method: str = "codebook"
+    start: int = 0
+    stop: int | None = None
+    scale: float = 1.0
+    offsets: tuple[int, ...] | None = None
+    learn_frames: int = 50
+    shadows: bool = True
+    open_px: int = 3
+    close_px: int = 7
+    min_area: int = 50
+
+
+def segment(videos: list, calibration: str | Path, out: str | Path, opts: SegmentOptions = SegmentOptions(),
+            background: list | None = None, progress: bool = True) -> dict:
+    """Write the mask folder ``out``; returns a summary (frames, foreground share per camera)."""
+    from tqdm import tqdm
+    if opts.method not in METHODS:
+        raise InputError(f"unknown background model {opts.method!r}; choose one of {METHODS}")
+    out = Path(out)
+    cams = load_cameras(calibration)
+    if len(cams) != len(videos):
+        raise InputError(f"{calibration} has {len(cams)} cameras but {len(videos)} inputs were given")
+    sources = open_sources(videos, opts.offsets, opts.scale)
+    for cam, src in zip(cams, sources):
+        if tuple(cam.size) != tuple(src.native_size):
+            raise InputError(f"{src.path}: frames are {src.native_size[0]}x{src.native_size[1]} but camera "
+                             f"{cam.name!r} of {calibration} is {cam.size[0]}x{cam.size[1]}")
+    n = min(s.frames for s in sources)
+    stop = n if opts.stop is None else min(opts.stop, n)
+    if not 0 <= opts.start < stop:
+        raise InputError(f"frame range {opts.start}..{stop - 1} is empty (the inputs share {n} frames)")
+    settings = {"videos": [str(Path(v).resolve()) for v in videos], "calibration": str(Path(calibration).resolve()),
+                "background": None if background is None else [str(Path(b).resolve()) for b in background],
+                **asdict(opts)}
+    settings["offsets"] = list(opts.offsets) if opts.offsets else None
+    meta = out / "segment.json"
+    if meta.exists() and json.loads(meta.read_text()) != settings:
+        raise InputError(f"{out} holds masks made with other settings; choose another folder or delete it")
+    out.mkdir(parents=True, exist_ok=True)
+    meta.write_text(json.dumps(settings, indent=2) + "\n")
+    scaled = [c.scaled(opts.scale) if opts.scale != 1.0 else c for c in cams]
+    write_toml_calibration(out / "cameras.toml", scaled)
+    if background is not None and len(background) != len(videos):
+        raise InputError(f"{len(videos)} camera inputs but {len(background)} background inputs")
+    for i, (cam, src) in enumerate(zip(scaled, sources)):
+        folder = out / "masks" / cam.name
+        todo = [t for t in range(opts.start, stop) if not (folder / frame_name(t - opts.start)).exists()]
+        if not todo:
+            continue
+        learn_src = src if background is None else open_sources([background[i]], None, opts.scale)[0]
+        model = make_background(opts.method, shadows=opts.shadows)
+        model.fit(tqdm(learn_src.read(0, opts.learn_frames), desc=f"background {cam.name}", unit="frame",
+                       disable=not progress))
+        bar = tqdm(range(todo[0], stop), desc=f"segment {cam.name}", unit="frame", disable=not progress)
+        for t, img in zip(bar, src.read(todo[0], stop)):
+            name = folder / frame_name(t - opts.start)
+            if not name.exists():
+                write_mask(name, clean_mask(model.apply(img), opts.open_px, opts.close_px, opts.min_area))
+    return {"out": str(out), "frames": stop - opts.start, "cameras": [c.name for c in scaled],
+            "size": [list(c.size) for c in scaled]}
