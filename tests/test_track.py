@@ -284,6 +284,27 @@ def test_empty_foreground_holds_the_last_pose(scene, tmp_path):
     assert res.flagged == 1
 
 
+def test_blocking_layers_are_used_unless_switched_off(scene, tmp_path):
+    """A blocking layer that covers a camera's whole image removes that camera from the shape
+    error; --no-blocking (ignore_blocking) tracks the masks as they are."""
+    root = tmp_path / "s"
+    shutil.copytree(scene, root)
+    from torchmocap.io.scene import write_mask
+    for i, cam in enumerate(sorted((root / "masks").iterdir())):
+        write_mask(root / "blocking" / f"{cam.name}.png", np.full((144, 192), i != 0, bool))
+    meta = json.loads((root / "scene.json").read_text())
+    meta["options"]["occluders"] = [{"centre": [0.0, 9.0, 0.5], "size": [0.1, 0.1, 0.1]}]   # as if occluded
+    (root / "scene.json").write_text(json.dumps(meta))
+    opts = dict(preset="bihs_fast", particles_scale=0.3, stop=3)
+    track(root, tmp_path / "with", TrackOptions(**opts), progress=False)
+    track(root, tmp_path / "without", TrackOptions(**opts, ignore_blocking=True), progress=False)
+    w = [json.loads(line) for line in (tmp_path / "with" / "frames.jsonl").read_text().splitlines()]
+    wo = [json.loads(line) for line in (tmp_path / "without" / "frames.jsonl").read_text().splitlines()]
+    # the foreground counted is that of the unblocked cameras only
+    assert all(a["foreground"] < b["foreground"] for a, b in zip(w, wo))
+    assert json.loads((tmp_path / "without" / "track.json").read_text())["options"]["ignore_blocking"]
+
+
 def test_initial_pose_outside_limits_is_refused(scene, tmp_path, model):
     from torchmocap.io.poses import PoseSequence, save_pose_sequence
     bad = torch.zeros(1, 87, dtype=torch.float64)

@@ -193,6 +193,9 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--smooth", type=int, default=0,
                    help="temporal smoothing window for the exported poses, frames (default: off)")
     t.add_argument("--overlay", action="store_true", help="write overlay.mp4 (model over masks)")
+    t.add_argument("--no-blocking", action="store_true",
+                   help="ignore the dataset's blocking layers (blocking/<cam>.png): the control experiment "
+                   "of the layered environment model (occluded body parts then count as missing)")
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
@@ -351,6 +354,7 @@ def main(argv: list[str] | None = None) -> int:
                                   particles_scale=args.particles_scale, smooth=args.smooth,
                                   overlay=args.overlay, resume=args.resume, backend=args.backend,
                                   graph=args.graph, learn=args.learn, low_variance=args.low_variance,
+                                  ignore_blocking=args.no_blocking,
                                   match_radius=args.match_radius, joint_motion=not args.successor_poses)
             print(f"tracked {s.frames} frames into {s.out}"
                   + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")

@@ -56,6 +56,8 @@ class TrackOptions:
     upright pose at the triangulated subject position, refined on the first frame) or a native
     pose file (its first frame).  body: ``"dataset"`` (the scene's tracking body), ``"mean"``
     or a native pose file (its lengths).  smooth: window of the temporal smoothing (0 = off).
+    ignore_blocking: track without the dataset's blocking layers (the control experiment of the
+    layered environment model).
     """
 
     preset: str = "bihs"
@@ -78,6 +80,7 @@ class TrackOptions:
     low_variance: bool = False
     match_radius: float | None = None
     joint_motion: bool = True
+    ignore_blocking: bool = False
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
@@ -214,7 +217,7 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
     with open(frames_path, "w") as f:
         f.write("".join(json.dumps(r) + "\n" for r in rows))    # drops a torn last line
         f.flush()
-        blocking = data.blocking()
+        blocking = None if opts.ignore_blocking else data.blocking()
         bar = tqdm(range(first, stop), desc="tracking", unit="frame", disable=not progress,
                    initial=len(rows), total=stop - opts.start)
         try:
