@@ -30,7 +30,17 @@ from ..errors import InputError
 METHODS = ("codebook", "mog2")
 
 
-class CodebookBackground:
+class BackgroundModel:
+    """Learns from background frames (``partial_fit`` each, then ``finish``); ``apply(frame)``
+    gives the ``(H, W)`` bool foreground of a BGR frame."""
+
+    def fit(self, frames):
+        for fr in frames:
+            self.partial_fit(fr)
+        return self.finish()
+
+
+class CodebookBackground(BackgroundModel):
     """Per-pixel codebook background model (see the module docstring)."""
 
     def __init__(self, K: int = 4, eps_train: float = 10.0, eps_detect: float = 15.0, alpha: float = 0.6,
@@ -106,11 +116,6 @@ class CodebookBackground:
         self.f[~self.used] = 0
         return self
 
-    def fit(self, frames) -> "CodebookBackground":
-        for fr in frames:
-            self.partial_fit(fr)
-        return self.finish()
-
     def apply(self, frame: np.ndarray) -> np.ndarray:
         """``(H, W)`` bool foreground of one frame."""
         if self.n == 0:
@@ -128,7 +133,7 @@ class CodebookBackground:
         return fg
 
 
-class MOG2Background:
+class MOG2Background(BackgroundModel):
     """OpenCV's MOG2 subtractor (shadow detection on: shadow pixels are background); learns
     from the training frames only."""
 
@@ -145,11 +150,6 @@ class MOG2Background:
         if self.n == 0:
             raise InputError("the background subtractor saw no background frames")
         return self
-
-    def fit(self, frames) -> "MOG2Background":
-        for fr in frames:
-            self.partial_fit(fr)
-        return self.finish()
 
     def apply(self, frame: np.ndarray) -> np.ndarray:
         """Foreground without updating the model (the subject must not become background)."""
