@@ -1,11 +1,11 @@
 """The layered environment model's static blocking layers (thesis 5.2, Figs 5.5-5.6) on a
 synthetic kitchen-like scene.
 
-Scene: CMU 13_29, 10 s from 20 s, 25 Hz, the `tracking` d.o.f. set, 4 ceiling-corner cameras
-(384x288) of a 6 x 4.5 x 2.8 m room, noise-free masks.  Occluded variant: a kitchen counter
+Scene: CMU 13_29, 10 s from 20 s, 25 Hz, the `tracking` d.o.f. set, 4 (or --cameras) ceiling-corner
+cameras (384x288) of a 6 x 4.5 x 2.8 m room, noise-free masks.  Occluded variant: a kitchen counter
 (1.6 x 0.4 x 0.9 m) 0.4 m in front of the subject (centre (0, 0.6, 0.45)), which hides the legs
-below the knees in the two cameras behind it; its image region is each camera's blocking
-layer I_B.  Runs BIHS (seed 0,
+below the knees in the cameras behind it (two of four, two of three); its image region is
+each camera's blocking layer I_B.  Runs BIHS (seed 0,
 initialised from the ground truth of the first frame) on
 
   unoccluded                      the scene without the table
@@ -13,13 +13,15 @@ initialised from the ground truth of the first frame) on
   occluded, no blocking layers    the same masks tracked without I_B (--no-blocking)
 
 and reports the joint errors.  Issue target: with the environment model the mean joint error
-is within 10 mm of the unoccluded scene.  Writes benchmarks/results/environment/{summary.md,
-summary.json, errors.png}; scenes and runs are cached there (delete them to re-measure).
+is within 10 mm of the unoccluded scene.  Writes
+benchmarks/results/environment/<cameras>cam/{summary.md, summary.json, errors.png}; scenes and
+runs are cached (delete them to re-measure).
 
-Usage: python benchmarks/environment_eval.py
+Usage: python benchmarks/environment_eval.py [--cameras 4]   (1-4 ceiling corners)
 """
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -40,39 +42,44 @@ OUT = Path(__file__).resolve().parent / "results" / "environment"
 COUNTER = Box((0.0, 0.6, 0.45), (1.6, 0.4, 0.9))
 
 
-def scene(name: str, occluders: tuple) -> Path:
+def scene(name: str, occluders: tuple, cameras: int) -> Path:
     path = OUT / "scenes" / name
     if not (path / "scene.json").exists() or not json.loads((path / "scene.json").read_text()).get("complete"):
         motion = mocap_motion(SOURCE, 25.0, start=20.0, duration=10.0).restricted("tracking")
-        write_scene(path, motion, SceneOptions(rig="ceiling", cameras=4, occluders=occluders), resume=True)
+        write_scene(path, motion, SceneOptions(rig="ceiling", cameras=cameras, occluders=occluders), resume=True)
     return path
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cameras", type=int, default=4, choices=[1, 2, 3, 4], help="ceiling cameras")
+    args = ap.parse_args()
     if not SOURCE.exists():
         sys.exit(f"{SOURCE} not found: this experiment needs the CMU data of ../shared/data/cmu")
-    clean, table = scene("ceiling4", ()), scene("ceiling4_counter", (COUNTER,))
+    n = args.cameras
+    clean, table = scene(f"ceiling{n}", (), n), scene(f"ceiling{n}_counter", (COUNTER,), n)
     runs = [("unoccluded", clean, False), ("occluded, blocking layers", table, False),
             ("occluded, no blocking layers", table, True)]
     rows, curves = [], {}
     for label, sc, ignore in runs:
-        out = OUT / label.replace(", ", "_").replace(" ", "_")
+        out = OUT / f"{n}cam" / label.replace(", ", "_").replace(" ", "_")
         s = api.track_dataset(sc, out, preset="bihs", ignore_blocking=ignore, resume=True)
         e = np.loadtxt(out / "errors.csv", delimiter=",", skiprows=1)
         curves[label] = (e[:, 1], e[:, 2])
         rows.append({"run": label, "frames": s.frames, "seconds_per_frame": s.seconds_per_frame, **s.errors})
     base = rows[0]["mean"]
     lines = ["# Static blocking layers (thesis 5.2) on a kitchen-like ceiling-camera scene", "",
-             "CMU 13_29 20-30 s, 4 ceiling cameras, 384x288, noise-free, BIHS, a counter hiding the lower legs in two views", "",
+             f"CMU 13_29 20-30 s, {n} ceiling cameras, 384x288, noise-free, BIHS, a counter hiding the lower legs", "",
              "| run | mean joint error (mm) | vs unoccluded | mean of per-frame max | frames max <= 100 mm | s/frame |",
              "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['run']} | {r['mean']:.1f} | {r['mean'] - base:+.1f} | {r['mean_of_max']:.1f} | "
                      f"{100 * r['frac_max_le_100']:.1f} % | {r['seconds_per_frame']:.3f} |")
-    OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / "summary.md").write_text("\n".join(lines) + "\n")
-    (OUT / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
-    plot_errors(OUT / "errors.png", curves, 25.0, title="blocking layers: joint errors", log=True)
+    res = OUT / f"{n}cam"
+    res.mkdir(parents=True, exist_ok=True)
+    (res / "summary.md").write_text("\n".join(lines) + "\n")
+    (res / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
+    plot_errors(res / "errors.png", curves, 25.0, title="blocking layers: joint errors", log=True)
     print("\n".join(lines))
 
 

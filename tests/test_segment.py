@@ -152,3 +152,27 @@ def test_segment_command(tmp_path, background):
                  str(tmp_path / "o"), "--learn-frames", "12", "--frames", "12:16", "--method", "mog2"]) == 0
     data = open_dataset(tmp_path / "o")
     assert len(data) == 4 and _iou(data.foreground(0)[0], _scene(0, rng, background)[1]) > 0.9
+
+
+def test_footage_of_a_distorted_camera_is_undistorted(tmp_path, background):
+    from torchmocap.io.calibration import read_toml_calibration
+    rng = np.random.default_rng(7)
+    K = np.array([[150.0, 0, 79.5], [0, 150, 59.5], [0, 0, 1]])
+    dist = np.array([-0.6, 0.2, 0.0, 0.0, 0.0])
+    # footage seen through the lens: distort pinhole images (cv2.remap with the inverse map)
+    pts = np.stack(np.meshgrid(np.arange(W, dtype=np.float32), np.arange(H, dtype=np.float32)), -1).reshape(-1, 1, 2)
+    und = cv2.undistortPoints(pts, K, dist, P=K).reshape(H, W, 2)          # distorted pixel -> pinhole pixel
+    frames, truth = [], []
+    for t in range(-12, 4):
+        img, person, _ = _scene(t, rng, background)
+        frames.append(cv2.remap(img, und[..., 0], und[..., 1], cv2.INTER_LINEAR))
+        truth.append(person)
+    _write_camera(tmp_path / "a", frames)
+    write_toml_calibration(tmp_path / "c.toml", [Camera("a", K, dist, np.eye(3), np.array([0.0, 0.0, 3.0]), (W, H))])
+    segment([tmp_path / "a"], tmp_path / "c.toml", tmp_path / "o", SegmentOptions(start=12, learn_frames=12),
+            progress=False)
+    cam = read_toml_calibration(tmp_path / "o" / "cameras.toml")[0]
+    assert not np.any(cam.dist) and np.allclose(cam.K, K)
+    mask = open_dataset(tmp_path / "o").foreground(2)[0]
+    # the pinhole silhouette (measured IoU 0.92), not the distorted one (the lens image has 0.73)
+    assert _iou(mask, truth[14]) > 0.85

@@ -11,8 +11,8 @@ from .errors import TorchmocapError
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="torchmocap", description=(
         "Markerless multi-camera motion capture with the RAMSIS-style anthropometric body model "
-        "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, rig, mesh, scene, track, "
-        "learn, recognize, kitchen."))
+        "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, calibrate, rig, mesh, scene, "
+        "segment, track, learn, recognize, kitchen."))
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="pose the body through a built-in motion and write results",

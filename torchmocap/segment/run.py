@@ -8,13 +8,20 @@
 
 The background model learns from ``background`` inputs (empty-scene recordings, one per camera)
 or, without them, from the first ``learn_frames`` frames of the inputs themselves (the subject
-must then move through them; shown in the summary).
+must then move through them).
+
+Lens distortion: the silhouette rasteriser is a pinhole model, so frames of a camera with
+distortion are undistorted (``cv2.initUndistortRectifyMap`` with the same K) before
+segmentation, and ``cameras.toml`` holds those cameras with zero distortion.
 """
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+
+import cv2
+import numpy as np
 
 from ..errors import InputError
 from ..io.calibration import load_cameras, write_toml_calibration
@@ -68,7 +75,8 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
     out.mkdir(parents=True, exist_ok=True)
     meta.write_text(json.dumps(settings, indent=2) + "\n")
     scaled = [c.scaled(opts.scale) if opts.scale != 1.0 else c for c in cams]
-    write_toml_calibration(out / "cameras.toml", scaled)
+    pinhole = [replace(c, dist=np.zeros(5)) for c in scaled]
+    write_toml_calibration(out / "cameras.toml", pinhole)
     if background is not None and len(background) != len(videos):
         raise InputError(f"{len(videos)} camera inputs but {len(background)} background inputs")
     for i, (cam, src) in enumerate(zip(scaled, sources)):
@@ -77,13 +85,23 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
         if not todo:
             continue
         learn_src = src if background is None else open_sources([background[i]], None, opts.scale)[0]
+        undistort = _undistorter(cam)
         model = make_background(opts.method, shadows=opts.shadows)
-        model.fit(tqdm(learn_src.read(0, opts.learn_frames), desc=f"background {cam.name}", unit="frame",
-                       disable=not progress))
+        model.fit(undistort(f) for f in tqdm(learn_src.read(0, opts.learn_frames), desc=f"background {cam.name}",
+                                             unit="frame", disable=not progress))
         bar = tqdm(range(todo[0], stop), desc=f"segment {cam.name}", unit="frame", disable=not progress)
         for t, img in zip(bar, src.read(todo[0], stop)):
             name = folder / frame_name(t - opts.start)
             if not name.exists():
-                write_mask(name, clean_mask(model.apply(img), opts.open_px, opts.close_px, opts.min_area))
+                mask = model.apply(undistort(img))
+                write_mask(name, clean_mask(mask, opts.open_px, opts.close_px, opts.min_area))
     return {"out": str(out), "frames": stop - opts.start, "cameras": [c.name for c in scaled],
             "size": [list(c.size) for c in scaled]}
+
+
+def _undistorter(cam):
+    """Frame -> the same frame without lens distortion (identity for a pinhole camera)."""
+    if not np.any(cam.dist):
+        return lambda img: img
+    m1, m2 = cv2.initUndistortRectifyMap(cam.K, cam.dist, None, cam.K, tuple(cam.size), cv2.CV_16SC2)
+    return lambda img: cv2.remap(img, m1, m2, cv2.INTER_LINEAR)
