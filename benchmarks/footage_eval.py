@@ -11,7 +11,9 @@ suppression on), compares the masks with the scene's true masks (IoU), then trac
 with BIHS (seed 0, started from the ground-truth pose of frame 0, the scene's body) and reports
 the joint errors against the ground truth, next to the same tracker on the true masks.
 
-Writes benchmarks/results/footage/{summary.md, summary.json}; footage and runs are cached there.
+Writes benchmarks/results/footage/{summary.md, summary.json} and
+segmented_footage/overlay_footage.mp4 (the tracked model over the footage); footage and runs
+are cached there.
 
 Usage: python benchmarks/footage_eval.py
 """
@@ -30,6 +32,7 @@ from torchmocap.body import BodyModel
 from torchmocap.evaluate.metrics import joint_errors, summarise
 from torchmocap.io.masks import open_dataset
 from torchmocap.io.poses import PoseSequence, save_pose_sequence
+from torchmocap.segment.overlay import footage_overlay
 
 HERE = Path(__file__).resolve().parent
 SCENE = HERE / "results" / "tracking" / "scenes" / "13_29_20s_10s_3cam"
@@ -112,6 +115,7 @@ def main() -> None:
     for r in rows:
         lines.append(f"| {r['input']} | {r['mean']:.1f} | {r['mean_of_max']:.1f} | {100 * r['frac_max_le_100']:.1f} % "
                      f"| {r['seconds_per_frame']:.3f} |")
+    footage_overlay(OUT / "segmented_footage")                # the model over the footage
     (OUT / "summary.md").write_text("\n".join(lines) + "\n")
     (OUT / "summary.json").write_text(json.dumps({"iou_mean": float(np.mean(ious)), "iou_min": float(np.min(ious)),
                                                   "runs": rows}, indent=2) + "\n")

@@ -176,3 +176,42 @@ def test_footage_of_a_distorted_camera_is_undistorted(tmp_path, background):
     mask = open_dataset(tmp_path / "o").foreground(2)[0]
     # the pinhole silhouette (measured IoU 0.92), not the distorted one (the lens image has 0.73)
     assert _iou(mask, truth[14]) > 0.85
+
+
+def test_footage_to_track_to_overlay(tmp_path):
+    """Colour footage painted from a synthetic scene -> segment -> track -> overlay on the footage."""
+    from torchmocap import api
+    from torchmocap.body import BodyModel
+    from torchmocap.cli import main
+    from torchmocap.io.poses import PoseSequence, save_pose_sequence
+    from torchmocap.sim.motion import Motion, builtin_motion
+    from torchmocap.sim.scene import SceneOptions, write_scene
+    model = BodyModel()
+    motion = Motion(builtin_motion(model, 4), model.lengths, 25.0, "built-in").restricted("tracking")
+    scene = write_scene(tmp_path / "scene", motion, SceneOptions(size=(192, 144)), sheet=False, progress=False)
+    data = open_dataset(scene)
+    rng = np.random.default_rng(8)
+    for c, cam in enumerate(data.cameras):
+        bg = cv2.GaussianBlur(rng.uniform(40, 200, (144, 192, 3)).astype(np.float32), (0, 0), 3)
+        frames = [bg + rng.normal(0, 2, bg.shape) for _ in range(10)]
+        for t in range(4):
+            f = bg + rng.normal(0, 2, bg.shape)
+            f[data.foreground(t)[c]] = (60, 90, 170)
+            frames.append(f)
+        _write_camera(tmp_path / "foot" / cam.name, [np.clip(f, 0, 255).astype(np.uint8) for f in frames])
+    names = [c.name for c in data.cameras]
+    api.segment_footage([tmp_path / "foot" / n for n in names], scene / "cameras.toml", tmp_path / "masks",
+                        frames="10:14", learn_frames=10, progress=False)
+    init = tmp_path / "init.npz"
+    save_pose_sequence(init, PoseSequence(motion.poses[:1], model.lengths, 25.0))
+    api.track_dataset(tmp_path / "masks", tmp_path / "run", init=str(init), body=str(init), preset="bihs_fast",
+                      particles_scale=0.3, progress=False)
+    assert main(["overlay", str(tmp_path / "run")]) == 0
+    cap = cv2.VideoCapture(str(tmp_path / "run" / "overlay_footage.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 4 and int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 3 * 194
+    ok, img = cap.read()
+    assert ok and (img[..., 2].astype(int) - img[..., 1] > 80).any()      # the red outline is drawn
+    from torchmocap.segment.overlay import footage_overlay
+    api.track_dataset(scene, tmp_path / "run2", preset="bihs_fast", particles_scale=0.3, frames="0:1", progress=False)
+    with pytest.raises(InputError, match="segment.json"):
+        footage_overlay(tmp_path / "run2")

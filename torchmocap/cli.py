@@ -12,7 +12,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="torchmocap", description=(
         "Markerless multi-camera motion capture with the RAMSIS-style anthropometric body model "
         "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, calibrate, rig, mesh, scene, "
-        "segment, track, learn, recognize, kitchen."))
+        "segment, track, overlay, learn, recognize, kitchen."))
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="pose the body through a built-in motion and write results",
@@ -105,6 +105,13 @@ def _parser() -> argparse.ArgumentParser:
     sg.add_argument("--no-shadows", action="store_true", help="keep shadow-like pixels as foreground")
     sg.add_argument("--min-area", type=int, default=50,
                     help="drop foreground components smaller than this many pixels (default: %(default)s)")
+
+    ov = sub.add_parser("overlay", help="video of a tracked model over the camera footage it came from",
+                        description="For a track of a mask folder written by torchmocap segment: reads the "
+                        "footage named in its segment.json (same offsets, frames, undistortion and scale) and "
+                        "draws the tracked model's silhouette, tinted and outlined, over every camera, tiled.")
+    ov.add_argument("run", help="result folder of torchmocap track")
+    ov.add_argument("--out", help="video to write (default: RUN/overlay_footage.mp4)")
 
     g = sub.add_parser("rig", help="write a virtual camera rig as a calibration file",
                        description="Cameras on a circle at ground level (>= 30 deg apart, none "
@@ -334,6 +341,9 @@ def main(argv: list[str] | None = None) -> int:
                                     shadows=not args.no_shadows, min_area=args.min_area)
             print(f"wrote {s['frames']} frames of masks for {len(s['cameras'])} cameras to {s['out']} "
                   f"(track it with: torchmocap track {s['out']} OUT --fps <frame rate> --init ...)")
+        elif args.command == "overlay":
+            from .segment.overlay import footage_overlay
+            print(f"wrote {footage_overlay(args.run, args.out)}")
         elif args.command == "rig":
             n = api.make_rig(args.out, args.kind, args.n, args.width, args.height, args.format)
             print(f"wrote {n} cameras to {args.out}")

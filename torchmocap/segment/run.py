@@ -85,7 +85,7 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
         if not todo:
             continue
         learn_src = src if background is None else open_sources([background[i]], None, opts.scale)[0]
-        undistort = _undistorter(cam)
+        undistort = undistorter(cam)
         model = make_background(opts.method, shadows=opts.shadows)
         model.fit(undistort(f) for f in tqdm(learn_src.read(0, opts.learn_frames), desc=f"background {cam.name}",
                                              unit="frame", disable=not progress))
@@ -99,7 +99,7 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
             "size": [list(c.size) for c in scaled]}
 
 
-def _undistorter(cam):
+def undistorter(cam):
     """Frame -> the same frame without lens distortion (identity for a pinhole camera)."""
     if not np.any(cam.dist):
         return lambda img: img
