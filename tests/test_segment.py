@@ -117,6 +117,12 @@ def test_bad_segmentation_input(tmp_path, background):
         segment([tmp_path / "a"], tmp_path / "c.toml", tmp_path / "o", progress=False)
     with pytest.raises(InputError, match="has 1 cameras but 2 inputs"):
         segment([tmp_path / "a", tmp_path / "a"], tmp_path / "c.toml", tmp_path / "o", progress=False)
+    write_toml_calibration(tmp_path / "ok.toml", [Camera("a", np.diag([100.0, 100.0, 1.0]), np.zeros(5), np.eye(3),
+                                                         np.zeros(3), (W, H))])
+    _write_camera(tmp_path / "small", [np.zeros((60, 80, 3), np.uint8)] * 3)
+    with pytest.raises(InputError, match="background frames are 80x60"):
+        segment([tmp_path / "a"], tmp_path / "ok.toml", tmp_path / "o2", background=[tmp_path / "small"],
+                progress=False)
     with pytest.raises(InputError, match="past its 5 frames"):
         FrameSource(tmp_path / "a", offset=5)
     with pytest.raises(FileNotFoundError):

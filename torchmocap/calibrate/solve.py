@@ -155,6 +155,9 @@ def calibrate(videos: list, spec: BoardSpec, *, intrinsics: list[Camera] | None 
     Ks, dists, irms = [], [], {}
     for c in range(C):
         if intrinsics is not None:
+            if tuple(intrinsics[c].size) != tuple(sizes[c]):
+                raise InputError(f"{videos[c]}: frames are {sizes[c][0]}x{sizes[c][1]} but the given camera "
+                                 f"{intrinsics[c].name!r} is {intrinsics[c].size[0]}x{intrinsics[c].size[1]}")
             Ks.append(intrinsics[c].K)
             dists.append(intrinsics[c].dist[:5])
             irms[names[c]] = None
@@ -175,7 +178,7 @@ def calibrate(videos: list, spec: BoardSpec, *, intrinsics: list[Camera] | None 
         for b in range(a + 1, C):
             shared = sorted(set(poses[a]) & set(poses[b]))
             if shared:
-                G.add_edge(a, b, frames=shared, weight=1.0 / len(shared))
+                G.add_edge(a, b, frames=shared)
     if not nx.is_connected(G):
         lonely = [names[c] for c in range(C) if not nx.has_path(G, reference, c)]
         raise InputError(f"cameras {lonely} never saw the board in the same frame as the reference "

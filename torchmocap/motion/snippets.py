@@ -12,11 +12,11 @@ Two snippet frames (:data:`FRAMES`), origin the pelvis joint either way:
   ``"pelvis"``   the thesis's frame, R_BEC itself (eqs 6.1-6.4); the default here and of motion
                  graphs, whose informed predictions it serves better (see below);
   ``"heading"``  R_BEC's rotation about the vertical only: the null pose's pelvis frame turned
-                 to the pelvis's heading; the default of activity recognition.  The pelvis orientation recovered from
-                 tracked joints is noisy (its three children are 10-20 cm from it, so 1 cm of
-                 joint error tilts it by several degrees, which moves a hand a metre away by
-                 5 cm or more); a gravity-aligned frame keeps the torso's lean in the joint
-                 positions instead of in the frame.  Measured on the CMU exercise sessions
+                 to the pelvis's heading; the default of activity recognition.  The pelvis
+                 orientation recovered from tracked joints is noisy (its three children are
+                 10-20 cm from it, so 1 cm of joint error tilts it by several degrees, which
+                 moves a hand a metre away by 5 cm or more); a gravity-aligned frame keeps the
+                 torso's lean in the joint positions instead of in the frame.  Measured on the CMU exercise sessions
                  (benchmarks/activity_eval.py): cross-subject recognition on tracked joints
                  8.5 % -> 49 %, same subject 93.8 % -> 95 %.  For the tracker's informed
                  prediction (benchmarks/informed_eval.py, 13_30 with the graph of tracked

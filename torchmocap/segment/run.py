@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.calibration import load_cameras, write_toml_calibration
-from ..io.scene import frame_name, write_mask
+from ..io.scene import frame_name
 from .background import METHODS, clean_mask, make_background
 from .video import open_sources
 
@@ -48,7 +48,7 @@ class SegmentOptions:
 
 def segment(videos: list, calibration: str | Path, out: str | Path, opts: SegmentOptions = SegmentOptions(),
             background: list | None = None, progress: bool = True) -> dict:
-    """Write the mask folder ``out``; returns a summary (frames, foreground share per camera)."""
+    """Write the mask folder ``out``; returns a summary (folder, frames, camera names, sizes)."""
     from tqdm import tqdm
     if opts.method not in METHODS:
         raise InputError(f"unknown background model {opts.method!r}; choose one of {METHODS}")
@@ -61,6 +61,13 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
         if tuple(cam.size) != tuple(src.native_size):
             raise InputError(f"{src.path}: frames are {src.native_size[0]}x{src.native_size[1]} but camera "
                              f"{cam.name!r} of {calibration} is {cam.size[0]}x{cam.size[1]}")
+    if background is not None:
+        if len(background) != len(videos):
+            raise InputError(f"{len(videos)} camera inputs but {len(background)} background inputs")
+        for cam, b in zip(cams, open_sources(background, None, opts.scale)):
+            if tuple(cam.size) != tuple(b.native_size):
+                raise InputError(f"{b.path}: background frames are {b.native_size[0]}x{b.native_size[1]} but "
+                                 f"camera {cam.name!r} is {cam.size[0]}x{cam.size[1]}")
     n = min(s.frames for s in sources)
     stop = n if opts.stop is None else min(opts.stop, n)
     if not 0 <= opts.start < stop:
@@ -77,8 +84,6 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
     scaled = [c.scaled(opts.scale) if opts.scale != 1.0 else c for c in cams]
     pinhole = [replace(c, dist=np.zeros(5)) for c in scaled]
     write_toml_calibration(out / "cameras.toml", pinhole)
-    if background is not None and len(background) != len(videos):
-        raise InputError(f"{len(videos)} camera inputs but {len(background)} background inputs")
     for i, (cam, src) in enumerate(zip(scaled, sources)):
         folder = out / "masks" / cam.name
         todo = [t for t in range(opts.start, stop) if not (folder / frame_name(t - opts.start)).exists()]
@@ -93,10 +98,21 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
         for t, img in zip(bar, src.read(todo[0], stop)):
             name = folder / frame_name(t - opts.start)
             if not name.exists():
-                mask = model.apply(undistort(img))
-                write_mask(name, clean_mask(mask, opts.open_px, opts.close_px, opts.min_area))
+                mask = clean_mask(model.apply(undistort(img)), opts.open_px, opts.close_px, opts.min_area)
+                _write_atomic(name, mask)
     return {"out": str(out), "frames": stop - opts.start, "cameras": [c.name for c in scaled],
             "size": [list(c.size) for c in scaled]}
+
+
+def _write_atomic(path: Path, mask: np.ndarray) -> None:
+    """A mask PNG written whole or not at all (a crash must not leave a truncated cached mask)."""
+    ok, png = cv2.imencode(".png", mask.astype(np.uint8) * 255)
+    if not ok:
+        raise OSError(f"could not encode {path}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".part")
+    tmp.write_bytes(png.tobytes())
+    tmp.replace(path)
 
 
 def undistorter(cam):
