@@ -81,3 +81,23 @@ def test_learn_and_recognize_on_tum_layout_sequences(tmp_path, capsys):
     assert main(["learn", str(tmp_path / "train"), "--out", str(tmp_path / "h.npz"), "--labels",
                  str(tmp_path / "test" / "labels.csv")]) == 2       # 200 label rows for 250 frames
     assert "label rows" in capsys.readouterr().err
+
+
+def test_view_draws_the_body_in_3d(tmp_path):
+    import cv2
+
+    from torchmocap.body import BodyModel
+    from torchmocap.io.poses import PoseSequence, save_pose_sequence
+    from torchmocap.sim.motion import builtin_motion
+    model = BodyModel()
+    save_pose_sequence(tmp_path / "p.npz", PoseSequence(builtin_motion(model, 4), model.lengths, 25.0))
+    assert main(["view", str(tmp_path / "p.npz"), "--out", str(tmp_path / "v.mp4"), "--png", str(tmp_path / "png"),
+                 "--size", "200x160", "--frames", "1:4"]) == 0
+    cap = cv2.VideoCapture(str(tmp_path / "v.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+    img = cv2.imread(str(tmp_path / "png" / "000000.png"))
+    assert img.shape == (160, 200, 3)
+    blue = (img[..., 0].astype(int) - img[..., 2] > 60).sum()     # left parts
+    red = (img[..., 2].astype(int) - img[..., 0] > 60).sum()      # right parts
+    assert blue > 50 and red > 50
+    assert main(["view", str(tmp_path / "p.npz")]) == 2            # nothing to write: a clear error

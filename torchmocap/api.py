@@ -196,6 +196,22 @@ def export_mesh(poses: str | Path, out: str | Path, frame: int = 0, scale: float
     body_mesh(kin, OuterShape(model.tables).primitives(model.lengths, scale)).export(out)
 
 
+def view_poses(poses: str | Path, out: str | Path | None = None, *, png_dir: str | Path | None = None,
+               frames: str | None = None, size: str = "480x480", distance: float = 4.0, azimuth: float = 30.0,
+               orbit: float = 0.0, scale: float = 1.0, progress: bool = True) -> int:
+    """3-D view of a pose file (see ``torchmocap view --help``); returns the frames drawn."""
+    from .render.view3d import render_view
+    if out is None and png_dir is None:
+        raise InputError("give a video to write (--out) and/or a PNG folder (--png)")
+    seq = load_pose_sequence(poses)
+    start, stop = parse_frames(frames)
+    stop = len(seq.poses) if stop is None else min(stop, len(seq.poses))
+    if start >= stop:
+        raise InputError(f"frame range {frames!r} is empty for the {len(seq.poses)} frames of {poses}")
+    return render_view(seq.model(), seq.poses[start:stop], seq.fps, out, png_dir, parse_size(size), distance,
+                       azimuth, orbit, scale, start, progress)
+
+
 def parse_size(text: str) -> tuple[int, int]:
     """``"384x288"`` -> (384, 288)."""
     try:

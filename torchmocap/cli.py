@@ -12,7 +12,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="torchmocap", description=(
         "Markerless multi-camera motion capture with the RAMSIS-style anthropometric body model "
         "(Bandouch 2010).  Commands: demo, info, retarget, convert, calib, calibrate, rig, mesh, scene, "
-        "segment, track, overlay, learn, recognize, kitchen."))
+        "segment, track, overlay, view, learn, recognize, kitchen."))
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="pose the body through a built-in motion and write results",
@@ -112,6 +112,20 @@ def _parser() -> argparse.ArgumentParser:
                         "draws the tracked model's silhouette, tinted and outlined, over every camera, tiled.")
     ov.add_argument("run", help="result folder of torchmocap track")
     ov.add_argument("--out", help="video to write (default: RUN/overlay_footage.mp4)")
+
+    vw = sub.add_parser("view", help="3-D view of a pose file (flat-shaded body over a floor grid)",
+                        description="Renders the outer body of every frame of a native pose file (e.g. a "
+                        "track's poses.npz) from a virtual camera that follows the pelvis: left parts blue, "
+                        "right parts red.  Writes an MP4 (--out) and/or PNG frames (--png).")
+    vw.add_argument("poses", help="native pose file (.npz)")
+    vw.add_argument("--out", help="MP4 to write")
+    vw.add_argument("--png", help="folder for PNG frames")
+    vw.add_argument("--frames", help="frame range START:STOP")
+    vw.add_argument("--size", default="480x480", help="image size WxH (default: %(default)s)")
+    vw.add_argument("--distance", type=float, default=4.0, help="camera distance, m (default: %(default)s)")
+    vw.add_argument("--azimuth", type=float, default=30.0, help="camera azimuth, degrees (default: %(default)s)")
+    vw.add_argument("--orbit", type=float, default=0.0, help="orbit speed, degrees per second (default: 0)")
+    vw.add_argument("--scale", type=float, default=1.0, help="girth scale of the outer shape (default: 1)")
 
     g = sub.add_parser("rig", help="write a virtual camera rig as a calibration file",
                        description="Cameras on a circle at ground level (>= 30 deg apart, none "
@@ -344,6 +358,10 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "overlay":
             from .segment.overlay import footage_overlay
             print(f"wrote {footage_overlay(args.run, args.out)}")
+        elif args.command == "view":
+            n = api.view_poses(args.poses, args.out, png_dir=args.png, frames=args.frames, size=args.size,
+                               distance=args.distance, azimuth=args.azimuth, orbit=args.orbit, scale=args.scale)
+            print(f"drew {n} frames" + (f" into {args.out}" if args.out else "") + (f" and {args.png}/" if args.png else ""))
         elif args.command == "rig":
             n = api.make_rig(args.out, args.kind, args.n, args.width, args.height, args.format)
             print(f"wrote {n} cameras to {args.out}")
