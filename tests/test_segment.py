@@ -13,9 +13,9 @@ from torchmocap.cameras.camera import Camera
 from torchmocap.errors import InputError
 from torchmocap.io.calibration import write_toml_calibration
 from torchmocap.io.masks import open_dataset
+from torchmocap.io.video import FrameSource
 from torchmocap.segment.background import CodebookBackground, MOG2Background, clean_mask
 from torchmocap.segment.run import SegmentOptions, segment
-from torchmocap.segment.video import FrameSource
 
 W, H = 160, 120
 

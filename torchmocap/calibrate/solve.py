@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import islice
 from pathlib import Path
 
 import cv2
@@ -25,6 +26,7 @@ from scipy.sparse import lil_matrix
 
 from ..cameras.camera import Camera
 from ..errors import InputError
+from ..io.video import FrameSource
 from .board import BoardDetector, BoardSpec
 
 #: a detection: (corner ids (n,), pixels (n, 2))
@@ -46,61 +48,19 @@ class CalibrationReport:
         return dict(self.__dict__)
 
 
-IMAGE_TYPES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
-
-
-def read_video_frames(path: str | Path, step: int = 1):
-    """Yield the grey frames (every ``step``-th) of a video file or of a folder of images
-    (sorted by name)."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"video {path} not found")
-    if path.is_dir():
-        files = sorted(f for f in path.iterdir() if f.suffix.lower() in IMAGE_TYPES)
-        if not files:
-            raise InputError(f"{path}: no images ({', '.join(IMAGE_TYPES)})")
-        for f in files[::step]:
-            g = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
-            if g is None:
-                raise InputError(f"{f}: not a readable image")
-            yield g
-        return
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise InputError(f"{path}: OpenCV cannot open this video")
-    i = 0
-    try:
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                break
-            if i % step == 0:
-                yield cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-            i += 1
-    finally:
-        cap.release()
-
-
 def detect_videos(videos: list, spec: BoardSpec, step: int = 1, progress: bool = True):
-    """``(detections, sizes)``: per camera a list over frames of :data:`Detection` or None,
-    and its image size (width, height)."""
+    """``(detections, sizes)``: per camera (a video file or image folder,
+    :class:`~torchmocap.io.video.FrameSource`) a list over its every ``step``-th frame of
+    :data:`Detection` or None, and its image size (width, height)."""
     from tqdm import tqdm
-    det = BoardDetector(spec)
-    out, sizes = [], []
-    for path in videos:
-        frames, size = [], None
-        for g in tqdm(read_video_frames(path, step), desc=f"board in {Path(path).name}", unit="frame",
-                      disable=not progress):
-            size = (g.shape[1], g.shape[0])
-            frames.append(det(g))
-        if size is None:
-            raise InputError(f"{path}: no frames")
-        out.append(frames)
-        sizes.append(size)
-    n = {len(f) for f in out}
+    sources = [FrameSource(p) for p in videos]
+    n = {s.frames for s in sources}
     if len(n) > 1:
         raise InputError(f"the videos have different frame counts {sorted(n)}; they must be synchronised")
-    return out, sizes
+    det = BoardDetector(spec)
+    out = [[det(img) for img in tqdm(islice(src.read(), 0, None, step), desc=f"board in {src.path.name}",
+                                      unit="frame", disable=not progress)] for src in sources]
+    return out, [src.size for src in sources]
 
 
 def calibrate_intrinsics(spec: BoardSpec, dets: list, size) -> tuple[np.ndarray, np.ndarray, float]:

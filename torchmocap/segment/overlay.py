@@ -20,10 +20,10 @@ from ..errors import InputError
 from ..io.calibration import load_cameras
 from ..io.masks import open_dataset
 from ..io.poses import load_pose_sequence
+from ..io.video import open_sources
 from ..render.overlay import OverlayVideo
 from ..render.silhouette import SilhouetteRenderer
 from .run import undistorter
-from .video import open_sources
 
 TINT = np.array([40, 40, 230], np.float32)      # BGR red
 

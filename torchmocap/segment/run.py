@@ -26,8 +26,8 @@ import numpy as np
 from ..errors import InputError
 from ..io.calibration import load_cameras, write_toml_calibration
 from ..io.scene import frame_name
+from ..io.video import open_sources
 from .background import METHODS, clean_mask, make_background
-from .video import open_sources
 
 
 @dataclass(frozen=True)
