@@ -19,11 +19,11 @@ Usage: python benchmarks/activity_eval.py [--tracked] [--smoothing hmm none] [--
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
+from _results import complete, write_summary
 
 from torchmocap import api
 from torchmocap.io.poses import PoseSequence, save_pose_sequence
@@ -52,7 +52,7 @@ def ground_truth(session: str) -> Path:
 def scene(session: str) -> Path:
     """Synthetic scene of the whole session (3 circle cameras, 384x288, tracking set; cached)."""
     path = OUT / "scenes" / session
-    if not (path / "scene.json").exists() or not json.loads((path / "scene.json").read_text()).get("complete"):
+    if not complete(path):
         api.make_scene(path, source=DATA / "cmu" / f"{session}.amc", fps=FPS, dof_set="tracking",
                        resume=True, sheet=False)
     return path
@@ -61,8 +61,7 @@ def scene(session: str) -> Path:
 def tracked(session: str) -> Path:
     """BIHS-tracked poses of the session's synthetic scene."""
     out = OUT / "tracked" / session
-    done = (out / "track.json").exists() and json.loads((out / "track.json").read_text()).get("complete")
-    if not done:
+    if not complete(out, "track.json"):
         api.track_dataset(scene(session), out, preset="bihs", resume=True)
     return out / "poses.npz"
 
@@ -113,9 +112,7 @@ def main() -> None:
         absent = "-" if r["absent_frames"] == 0 else f"{100 * r['absent_as_unknown']:.1f} %"
         lines.append(f"| {r['split']} | {'+'.join(r['train'])} -> {r['test']} | {r['input']} | {r['smoothing']} | {r['relax']:g} | "
                      f"{r['vertices']} | {100 * r['accuracy']:.1f} % | {100 * r['known_accuracy']:.1f} % | {absent} |")
-    (OUT / "summary.md").write_text("\n".join(lines) + "\n")
-    (OUT / "summary.json").write_text(json.dumps(rows, indent=2))
-    print("\n".join(lines))
+    write_summary(OUT, lines, rows)
 
 
 if __name__ == "__main__":

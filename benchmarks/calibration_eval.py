@@ -18,6 +18,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+from _results import write_summary
 
 from torchmocap.calibrate.board import BoardSpec
 from torchmocap.calibrate.solve import calibrate
@@ -80,9 +81,7 @@ def main() -> None:
                      f"{r['rotation_deg']:.2f} | {r['distance_to_ref_ours_m']:.3f} / "
                      f"{r['distance_to_ref_caliscope_m']:.3f} | {r['reprojection_rms_px']:.2f} | "
                      f"{r['caliscope_error']} |")
-    (OUT / "summary.md").write_text("\n".join(lines) + "\n")
-    (OUT / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print("\n".join(lines))
+    write_summary(OUT, lines, summary)
 
 
 if __name__ == "__main__":

@@ -22,11 +22,11 @@ Usage: python benchmarks/environment_eval.py [--cameras 4]   (1-4 ceiling corner
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
+from _results import complete, write_summary
 
 from torchmocap import api
 from torchmocap.evaluate.plots import plot_errors
@@ -44,7 +44,7 @@ COUNTER = Box((0.0, 0.6, 0.45), (1.6, 0.4, 0.9))
 
 def scene(name: str, occluders: tuple, cameras: int) -> Path:
     path = OUT / "scenes" / name
-    if not (path / "scene.json").exists() or not json.loads((path / "scene.json").read_text()).get("complete"):
+    if not complete(path):
         motion = mocap_motion(SOURCE, 25.0, start=20.0, duration=10.0).restricted("tracking")
         write_scene(path, motion, SceneOptions(rig="ceiling", cameras=cameras, occluders=occluders), resume=True)
     return path
@@ -75,12 +75,8 @@ def main() -> None:
     for r in rows:
         lines.append(f"| {r['run']} | {r['mean']:.1f} | {r['mean'] - base:+.1f} | {r['mean_of_max']:.1f} | "
                      f"{100 * r['frac_max_le_100']:.1f} % | {r['seconds_per_frame']:.3f} |")
-    res = OUT / f"{n}cam"
-    res.mkdir(parents=True, exist_ok=True)
-    (res / "summary.md").write_text("\n".join(lines) + "\n")
-    (res / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
-    plot_errors(res / "errors.png", curves, 25.0, title="blocking layers: joint errors", log=True)
-    print("\n".join(lines))
+    write_summary(OUT / f"{n}cam", lines, rows)
+    plot_errors(OUT / f"{n}cam" / "errors.png", curves, 25.0, title="blocking layers: joint errors", log=True)
 
 
 if __name__ == "__main__":

@@ -19,13 +19,13 @@ Usage: python benchmarks/footage_eval.py
 """
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
+from _results import write_summary
 
 from torchmocap import api
 from torchmocap.body import BodyModel
@@ -116,10 +116,7 @@ def main() -> None:
         lines.append(f"| {r['input']} | {r['mean']:.1f} | {r['mean_of_max']:.1f} | {100 * r['frac_max_le_100']:.1f} % "
                      f"| {r['seconds_per_frame']:.3f} |")
     footage_overlay(OUT / "segmented_footage")                # the model over the footage
-    (OUT / "summary.md").write_text("\n".join(lines) + "\n")
-    (OUT / "summary.json").write_text(json.dumps({"iou_mean": float(np.mean(ious)), "iou_min": float(np.min(ious)),
-                                                  "runs": rows}, indent=2) + "\n")
-    print("\n".join(lines))
+    write_summary(OUT, lines, {"iou_mean": float(np.mean(ious)), "iou_min": float(np.min(ious)), "runs": rows})
 
 
 if __name__ == "__main__":

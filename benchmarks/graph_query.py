@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import write_summary
 
 from torchmocap.body import BodyModel
 from torchmocap.motion.index import SnippetIndex, brute_force_distances
@@ -103,9 +104,7 @@ def main() -> None:
         lines.append(f"| {r['vertices']:,} | {r['build_s']:.1f} | {r['knn_ms_median']:.2f} | {r['knn_ms_p90']:.2f} | "
                      f"{r['radius_ms_median']:.2f} | {r['radius_hits_median']:.0f} | {r['exact_on_20']} | "
                      f"{r['store_mb']:.0f} |")
-    (OUT / "summary.md").write_text("\n".join(lines) + "\n")
-    (OUT / "summary.json").write_text(json.dumps(rows, indent=2))
-    print("\n".join(lines))
+    write_summary(OUT, lines, rows)
 
 
 if __name__ == "__main__":

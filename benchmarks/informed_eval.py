@@ -29,13 +29,14 @@ DATA = ROOT.parent / "shared" / "data"
 OUT = Path(__file__).resolve().parent / "results" / "informed"
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import complete, write_summary  # noqa: E402
 from activity_eval import scene  # noqa: E402  (the scenes are shared with the activity experiment)
 
 
 def run(name: str, session: str, **options) -> dict:
     out = OUT / name
     summary = out / "summary.json"
-    if not summary.exists() or not json.loads((out / "track.json").read_text()).get("complete"):
+    if not (summary.exists() and complete(out, "track.json")):
         import shutil
         shutil.rmtree(out, ignore_errors=True)
         api.track_dataset(scene(session), out, preset="bihs", **options)
@@ -74,9 +75,7 @@ def main() -> None:
                      f"{b['seconds_per_frame'] / r['seconds_per_frame']:.2f}x | {r['evaluations_per_frame']:,.0f} | "
                      f"{r['mean_mm']:.1f} | {r['mean_mm'] - b['mean_mm']:+.1f} | {100 * r['frac_max_le_100']:.1f} % | "
                      f"{r['longest_run_over_100']} |")
-    (OUT / "summary.md").write_text("\n".join(lines) + "\n")
-    (OUT / "summary.json").write_text(json.dumps(rows, indent=2))
-    print("\n".join(lines))
+    write_summary(OUT, lines, rows)
 
 
 if __name__ == "__main__":

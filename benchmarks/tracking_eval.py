@@ -25,11 +25,11 @@ Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realis
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
+from _results import complete, write_summary
 
 from torchmocap import api
 from torchmocap.evaluate.plots import plot_errors
@@ -44,7 +44,7 @@ CLIPS = [("13_29", 2), ("13_29", 12), ("13_29", 20), ("13_30", 0), ("13_30", 8),
 
 def scene(name: str, source: Path, start: float, duration: float, **kw) -> Path:
     path = OUT / "scenes" / name
-    if not (path / "scene.json").exists() or not json.loads((path / "scene.json").read_text()).get("complete"):
+    if not complete(path):
         api.make_scene(path, source=source, start=start, duration=duration, fps=25.0, dof_set="tracking",
                        resume=True, **kw)
     return path
@@ -68,12 +68,9 @@ def report(name: str, rows: list[dict], label_key: str, title: str, fps: float) 
                      f"{r['mean']:.1f} | {r['max_of_means']:.1f} | {r['mean_of_max']:.1f} | {r['max']:.1f} | "
                      f"{100 * r['frac_max_le_100']:.1f} % | {r['longest_run_over_100']} | "
                      f"{r['last_frame_max']:.0f} |")
-    (d / "summary.md").write_text("\n".join(lines) + "\n")
-    (d / "summary.json").write_text(json.dumps([{k: v for k, v in r.items() if not k.startswith("_")}
-                                                for r in rows], indent=2))
+    write_summary(d, lines, [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows])
     runs = {str(r[label_key]): (r["_errors"][:, 1], r["_errors"][:, 2]) for r in rows}
     plot_errors(d / "errors.png", runs, fps, title=title, log=True)
-    print("\n".join(lines), flush=True)
 
 
 def main() -> None:
