@@ -33,6 +33,11 @@ def part_colours(model: BodyModel) -> np.ndarray:
     return np.stack(out)
 
 
+def _pixels(cam: Camera, pc: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` pinhole pixels of camera-frame points ``pc (N, 3)`` (in front of the camera)."""
+    return pc[:, :2] / np.maximum(pc[:, 2:], 1e-6) * np.diag(cam.K)[:2] + cam.K[:2, 2]
+
+
 def draw_body(cam: Camera, verts: np.ndarray, faces: np.ndarray, colours: np.ndarray,
               image: np.ndarray) -> np.ndarray:
     """Draw a mesh (world ``verts (V, 3)``, ``faces (F, 3)``, per-face BGR ``colours (F, 3)``)
@@ -44,7 +49,7 @@ def draw_body(cam: Camera, verts: np.ndarray, faces: np.ndarray, colours: np.nda
     centre = tri.mean(1)
     facing = -(n * centre).sum(1) / (np.linalg.norm(n, axis=1) * np.linalg.norm(centre, axis=1) + 1e-12)
     ok &= facing > 0                                              # back faces are hidden anyway
-    uv = pc[:, :2] / np.maximum(pc[:, 2:], 1e-6) * np.diag(cam.K)[:2] + cam.K[:2, 2]
+    uv = _pixels(cam, pc)
     order = np.nonzero(ok)[0][np.argsort(-centre[ok, 2])]
     shade = 0.35 + 0.65 * np.clip(facing, 0, 1)
     for f in order:
@@ -60,7 +65,7 @@ def floor_grid(cam: Camera, image: np.ndarray, centre: np.ndarray, half: float =
         for a, b in (((c[0] + k, c[1] - half), (c[0] + k, c[1] + half)), ((c[0] - half, c[1] + k), (c[0] + half, c[1] + k))):
             p = np.array([[a[0], a[1], 0.0], [b[0], b[1], 0.0]]) @ cam.R.T + cam.t
             if (p[:, 2] > 0.05).all():
-                uv = p[:, :2] / p[:, 2:] * np.diag(cam.K)[:2] + cam.K[:2, 2]
+                uv = _pixels(cam, p)
                 cv2.line(image, tuple(np.round(uv[0] * 16).astype(int)), tuple(np.round(uv[1] * 16).astype(int)),
                          (90, 90, 90), 1, cv2.LINE_AA, shift=4)
 
