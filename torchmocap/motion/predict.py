@@ -73,11 +73,10 @@ class MotionPredictor:
         self.learn = bool(learn)
         self.settings = settings or PredictionSettings()
         self.seq = graph.new_sequence(name, fps) if learn else None
-        with torch.no_grad():
-            self._base = model(torch.zeros(1, model.full_dim, dtype=torch.float64)).rotations[0, 0]
+        null = null_pelvis_rotation(model)          # the rest orientation B of the pelvis
+        self._base = torch.from_numpy(null)
         st = graph.settings
-        self._history = SnippetHistory(st.s, st.min_move, pelvis_offsets(model), st.frame,
-                                       null_pelvis_rotation(model))     # recent estimates
+        self._history = SnippetHistory(st.s, st.min_move, pelvis_offsets(model), st.frame, null)  # recent estimates
         self._pending: list[dict] = []             # vertices waiting for the delay
         self._last_vertex: int | None = None       # the vertex a new one links to
         self._previous_mode = "uninformed"
