@@ -31,15 +31,13 @@ from _results import complete, write_summary
 from torchmocap import api
 from torchmocap.evaluate.plots import plot_errors
 from torchmocap.sim.motion import mocap_motion
-from torchmocap.sim.objects import Box
+from torchmocap.sim.objects import kitchen_counter
 from torchmocap.sim.scene import SceneOptions, write_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT.parent / "shared" / "data" / "cmu" / "13_29.amc"
 OUT = Path(__file__).resolve().parent / "results" / "environment"
 
-
-COUNTER = Box((0.0, 0.6, 0.45), (1.6, 0.4, 0.9))
 
 
 def scene(name: str, occluders: tuple, cameras: int) -> Path:
@@ -57,7 +55,7 @@ def main() -> None:
     if not SOURCE.exists():
         sys.exit(f"{SOURCE} not found: this experiment needs the CMU data of ../shared/data/cmu")
     n = args.cameras
-    clean, table = scene(f"ceiling{n}", (), n), scene(f"ceiling{n}_counter", (COUNTER,), n)
+    clean, table = scene(f"ceiling{n}", (), n), scene(f"ceiling{n}_counter", (kitchen_counter(),), n)
     runs = [("unoccluded", clean, False), ("occluded, blocking layers", table, False),
             ("occluded, no blocking layers", table, True)]
     rows, curves = [], {}

@@ -101,3 +101,26 @@ def test_view_draws_the_body_in_3d(tmp_path):
     red = (img[..., 2].astype(int) - img[..., 0] > 60).sum()      # right parts
     assert blue > 50 and red > 50
     assert main(["view", str(tmp_path / "p.npz")]) == 2            # nothing to write: a clear error
+
+
+def test_kitchen_scene_is_a_tum_layout_sequence(tmp_path, capsys):
+    """`scene --kitchen --labels` writes colour images, the door's foreground and the TUM-kitchen
+    poses.csv / labels.csv of the scene; at 96x72 the body is too small for the appearance model,
+    and `track --environment` says so."""
+    from torchmocap.io.kitchen import read_kitchen_sequence
+    from torchmocap.io.scene import read_scene
+    labels = tmp_path / "labels.csv"
+    labels.write_text("frame,label\n" + "".join(f"{i},{'A' if i < 10 else 'B'}\n" for i in range(200)))
+    out = tmp_path / "k"
+    assert main(["scene", str(out), "--kitchen", "--frames", "4", "--size", "96x72", "--labels", str(labels),
+                 "--no-sheet"]) == 0
+    s = read_scene(out)
+    assert len(s.cameras) == 4 and s.blocking() is not None and s.images(3)[0].shape == (72, 96, 3)
+    poses, lab = read_kitchen_sequence(out)
+    assert lab["label"] == ["A", "A", "B", "B"]            # 25 Hz frames of 120 Hz labels
+    capsys.readouterr()
+    assert main(["track", str(out), str(tmp_path / "t"), "--environment", "--preset", "bihs_fast"]) == 2
+    assert "appearance model learned nothing" in capsys.readouterr().err
+    bad = tmp_path / "bad_labels.csv"
+    bad.write_text("frame,label\n0,A\n")
+    assert main(["scene", str(tmp_path / "k2"), "--frames", "4", "--size", "96x72", "--labels", str(bad)]) == 2

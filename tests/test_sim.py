@@ -75,10 +75,12 @@ def test_realism_controls(tmp_path):
     occ = SceneOptions(**SMALL, occluders=(default_occluder(),), dynamic_objects=tuple(default_dynamic_objects(1)),
                        length_error_pct=5.0, scale_error_pct=-4.0)
     s = read_scene(write_scene(tmp_path / "occ", motion, occ, progress=False))
-    block, dyn = s.blocking(), s.dynamic(0)
+    block, dyn = s.blocking(), s.dynamic(4)
     assert block is not None and all(0 < int((~m).sum()) < m.size for m in block)
-    assert all(not (d & ~f).any() for d, f in zip(dyn, s.foreground(0)))
+    assert all(not (d & ~f).any() for d, f in zip(dyn, s.foreground(4)))
     assert sum(int(d.sum()) for d in dyn) > 0
+    # the background plate holds the objects where they stood at frame 0: nothing has moved yet
+    assert sum(int(d.sum()) for d in s.dynamic(0)) == 0
     # the occluder hides the legs in camera 1 (it stands between camera and subject)
     assert int((s.foreground(0)[0] & ~block[0]).sum()) < int((clean.foreground(0)[0] & ~block[0]).sum())
     nz = s.render_lengths != 0

@@ -226,25 +226,37 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
                fps: float = 25.0, rig: str = "circle", cameras: int = 3, size: str = "384x288",
                jitter: float = 0.0, holes: float = 0.0, blobs: float = 0.0, shadows: bool = False,
                length_error: float = 0.0, scale_error: float = 0.0, occluder: bool = False,
-               dynamic_objects: int = 0, seed: int = 0, dof_set: str = "full", video: bool = False,
+               dynamic_objects: int = 0, door: bool = False, colour: bool = False, kitchen: bool = False,
+               labels: str | Path | None = None, label_fps: float = 120.0, seed: int = 0,
+               dof_set: str = "full", video: bool = False,
                sheet: bool = True, resume: bool = False, progress: bool = True) -> tuple[Path, int]:
-    """Render a synthetic scene folder (see ``torchmocap scene --help``); returns (folder, frames)."""
+    """Render a synthetic scene folder (see ``torchmocap scene --help``); returns (folder, frames).
+
+    ``kitchen``: the synthetic kitchen (4 ceiling-corner cameras, the counter, the door, colour
+    images); ``labels``: a label file of the source (see :func:`read_track_labels`) written as
+    the scene's TUM-kitchen ``labels.csv``."""
     from .sim.motion import mocap_motion
     from .sim.noise import SegmentationNoise
-    from .sim.objects import default_dynamic_objects, default_occluder
+    from .sim.objects import default_door, default_dynamic_objects, default_occluder, kitchen_counter
     from .sim.scene import SceneOptions, builtin_scene_motion, write_scene
+    if kitchen:
+        rig, cameras, occluder, door, colour = "ceiling", 4, True, True, True
     options = SceneOptions(rig=rig, cameras=cameras, size=parse_size(size),
                            noise=SegmentationNoise(jitter_px=jitter, holes=holes, blobs=blobs, shadows=shadows),
                            length_error_pct=length_error, scale_error_pct=scale_error,
-                           occluders=(default_occluder(),) if occluder else (),
-                           dynamic_objects=tuple(default_dynamic_objects(dynamic_objects, seed)), seed=seed)
+                           occluders=((kitchen_counter() if kitchen else default_occluder()),) if occluder else (),
+                           dynamic_objects=tuple(default_dynamic_objects(dynamic_objects, seed))
+                           + ((default_door(),) if door else ()), colour=colour, seed=seed)
     if source is None:
         motion = builtin_scene_motion(frames, fps)
     else:
         motion = mocap_motion(source, fps, asf=asf, start=start, duration=duration, progress=progress)
     if dof_set != "full":
         motion = motion.restricted(dof_set)
-    path = write_scene(out, motion, options, resume=resume, video=video, sheet=sheet, progress=progress)
+    streams = None if labels is None else read_track_labels(labels, len(motion.poses), motion.fps,
+                                                             label_fps=label_fps, start=start)
+    path = write_scene(out, motion, options, resume=resume, video=video, sheet=sheet, labels=streams,
+                       progress=progress)
     return path, len(motion.poses)
 
 

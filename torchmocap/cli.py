@@ -173,6 +173,20 @@ def _parser() -> argparse.ArgumentParser:
                    help="add a static table-like occluder in front of the subject (blocking layer)")
     s.add_argument("--dynamic-objects", type=int, default=0,
                    help="number of moving non-human foreground objects (default: 0)")
+    s.add_argument("--door", action="store_true",
+                   help="add a cupboard door beside the subject that swings open between 1 and 2.5 s (a "
+                   "dynamic object: where it moves to and where it moved from become foreground)")
+    s.add_argument("--colour", action="store_true",
+                   help="also render colour camera images (images/<cam>/NNNNNN.png: a clothed, shaded body in "
+                   "a tiled room) for the appearance model and `track --environment`")
+    s.add_argument("--kitchen", action="store_true",
+                   help="the synthetic kitchen: 4 ceiling-corner cameras, a counter hiding the lower legs in two "
+                   "views, the cupboard door of --door, colour images (overrides --rig, --cameras)")
+    s.add_argument("--labels", type=Path, default=None,
+                   help="activity labels of the source (TUM labels.csv or a frame,label file such as the mocap6 "
+                   "CMU labels) to write as the scene's TUM-kitchen labels.csv (the scene always has poses.csv)")
+    s.add_argument("--label-fps", type=float, default=120.0,
+                   help="frame rate of a frame,label file (default: %(default)s, the CMU capture rate)")
     s.add_argument("--dof-set", default="full",
                    help="project the motion onto this d.o.f. set first, so that a tracker of that "
                    "set can represent the ground truth exactly, e.g. tracking (default: %(default)s = as is)")
@@ -217,6 +231,20 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--no-blocking", action="store_true",
                    help="ignore the dataset's blocking layers (blocking/<cam>.png): the control experiment "
                    "of the layered environment model (occluded body parts then count as missing)")
+    t.add_argument("--environment", action="store_true",
+                   help="layered environment model with appearance filtering (thesis 5.2, eqs 5.7-5.9): learn "
+                   "the body's colours from the initial pose, drop foreground that does not look human "
+                   "(an opening door, a carried object) and block it, and never block human-looking "
+                   "foreground in front of a blocking layer; needs colour images (images/<cam>/NNNNNN.png)")
+    t.add_argument("--appearance-refresh", type=int, default=0, metavar="N",
+                   help="with --environment: refine the appearance model from the estimate every N frames "
+                   "(default 0: learn from the initial pose only; on the synthetic kitchen, refining every 25 "
+                   "frames let the wood of a counter next to shaded skin creep into the model and cost "
+                   "4 mm, see benchmarks/kitchen_scene_eval.py)")
+    t.add_argument("--colour-term", choices=["head", "body", "off"], default="head",
+                   help="with --environment: the appearance weight (thesis eqs 5.1-5.4, alpha 0.7 shape + beta 0.3 "
+                   "colour) on the head only (default, the thesis's recommendation: it steadies the head's "
+                   "orientation), on every body part (slower), or off")
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
@@ -372,7 +400,9 @@ def main(argv: list[str] | None = None) -> int:
                                      jitter=args.jitter, holes=args.holes, blobs=args.blobs,
                                      shadows=args.shadows, length_error=args.length_error,
                                      scale_error=args.scale_error, occluder=args.occluder,
-                                     dynamic_objects=args.dynamic_objects, seed=args.seed,
+                                     dynamic_objects=args.dynamic_objects, door=args.door,
+                                     colour=args.colour, kitchen=args.kitchen, labels=args.labels,
+                                     label_fps=args.label_fps, seed=args.seed,
                                      dof_set=args.dof_set, video=args.video, sheet=not args.no_sheet, resume=args.resume)
             print(f"wrote scene {path} ({n} frames)")
         elif args.command == "track":
@@ -382,7 +412,8 @@ def main(argv: list[str] | None = None) -> int:
                                   particles_scale=args.particles_scale, smooth=args.smooth,
                                   overlay=args.overlay, resume=args.resume, backend=args.backend,
                                   graph=args.graph, learn=args.learn, low_variance=args.low_variance,
-                                  ignore_blocking=args.no_blocking,
+                                  ignore_blocking=args.no_blocking, environment=args.environment,
+                                  appearance_refresh=args.appearance_refresh, colour_term=args.colour_term,
                                   match_radius=args.match_radius, joint_motion=not args.successor_poses)
             print(f"tracked {s.frames} frames into {s.out}"
                   + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")

@@ -11,6 +11,9 @@ Layout of a scene folder::
     masks/<cam>/NNNNNN.png    foreground masks I_F (0 / 255), one per frame and camera
     blocking/<cam>.png        static blocking layer I_B (255 = use the pixel); only with occluders
     dynamic/<cam>/NNNNNN.png  pixels of dynamic non-human objects (ground truth); only with them
+    images/<cam>/NNNNNN.png   colour camera images (RGB PNG); only for scenes rendered in colour
+    poses.csv                 the ground truth in the TUM-kitchen layout (part origins, mm)
+    labels.csv                TUM-kitchen activity labels per frame; only if the scene was given some
 """
 from __future__ import annotations
 
@@ -49,6 +52,23 @@ def read_mask(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
     if size is not None and img.shape != (size[1], size[0]):
         raise FormatError(path, f"mask is {img.shape[1]}x{img.shape[0]}, the camera is {size[0]}x{size[1]}")
     return img > 0
+
+
+def write_image(path: Path, rgb: np.ndarray) -> None:
+    """Write an ``(H, W, 3)`` uint8 RGB image as PNG, creating folders."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1])):
+        raise OSError(f"could not write {path}")
+
+
+def read_image(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
+    """Read a colour image as ``(H, W, 3)`` uint8 RGB; check it is ``size`` = (width, height)."""
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise FormatError(path, "missing or unreadable colour image")
+    if size is not None and img.shape[:2] != (size[1], size[0]):
+        raise FormatError(path, f"image is {img.shape[1]}x{img.shape[0]}, the camera is {size[0]}x{size[1]}")
+    return np.ascontiguousarray(img[..., ::-1])
 
 
 def write_scene_header(root: Path, cameras: list[Camera], meta: dict) -> None:
@@ -106,6 +126,13 @@ class SceneData:
         if not self.meta["options"].get("occluders"):
             return None
         return [read_mask(self.root / "blocking" / f"{c.name}.png", c.size) for c in self.cameras]
+
+    def images(self, t: int) -> list[np.ndarray] | None:
+        """The C colour images (RGB) of frame t (None if the scene was not rendered in colour)."""
+        if not self.meta["options"].get("colour"):
+            return None
+        self._check_frame(t)
+        return [read_image(self.root / "images" / c.name / frame_name(t), c.size) for c in self.cameras]
 
     def dynamic(self, t: int) -> list[np.ndarray] | None:
         """Ground-truth pixels of dynamic objects in frame t (None if there are none)."""

@@ -29,22 +29,29 @@ def project_polygon(cam: Camera, points: np.ndarray) -> np.ndarray | None:
     return np.round(uvw[:, :2] / uvw[:, 2:] * 16).astype(np.int32)
 
 
+def _yaw_matrix(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 @dataclass(frozen=True)
 class Box:
-    """Axis-aligned box: ``centre`` (m, z-up world) and ``size`` (m) along x, y, z."""
+    """A box: ``centre`` (m, z-up world), ``size`` (m) along its own x, y, z, turned by
+    ``yaw`` (radians) about the vertical through its centre (0: axis-aligned)."""
 
     centre: tuple[float, float, float]
     size: tuple[float, float, float]
+    yaw: float = 0.0
 
     def __post_init__(self):
         if len(self.centre) != 3 or len(self.size) != 3 or min(self.size) <= 0:
             raise InputError(f"a box needs a 3-vector centre and 3 positive sizes, got {self}")
 
     def corners(self) -> np.ndarray:
-        return np.asarray(self.centre) + _CORNERS * np.asarray(self.size)
+        return np.asarray(self.centre) + (_CORNERS * np.asarray(self.size)) @ _yaw_matrix(self.yaw).T
 
     def moved(self, offset) -> "Box":
-        return Box(tuple(np.asarray(self.centre) + offset), self.size)
+        return Box(tuple(np.asarray(self.centre) + offset), self.size, self.yaw)
 
     def region(self, cam: Camera) -> np.ndarray:
         """``(H, W)`` bool image region of the box in ``cam`` (empty if behind the camera)."""
@@ -58,10 +65,10 @@ class Box:
     def ray_depth(self, cam: Camera, pixels: np.ndarray) -> np.ndarray:
         """Depth (camera z, m) at which the rays through ``(P, 2)`` pixels enter the box
         (inf where they miss it); slab method."""
-        dw = cam.pixel_rays(pixels) @ cam.R                                     # world directions
-        o = cam.centre
-        lo = np.asarray(self.centre) - np.asarray(self.size) / 2
-        hi = np.asarray(self.centre) + np.asarray(self.size) / 2
+        Ry = _yaw_matrix(self.yaw)
+        dw = cam.pixel_rays(pixels) @ cam.R @ Ry                                # box-frame directions
+        o = (cam.centre - np.asarray(self.centre)) @ Ry
+        lo, hi = -np.asarray(self.size) / 2, np.asarray(self.size) / 2
         with np.errstate(divide="ignore", invalid="ignore"):
             t1 = (lo - o) / dw
             t2 = (hi - o) / dw
@@ -81,9 +88,54 @@ class MovingBox:
         return self.box.moved(np.asarray(self.velocity) * time_s)
 
 
+@dataclass(frozen=True)
+class SwingingDoor:
+    """A dynamic object: a door (a thin box) that turns about its vertical hinge.
+
+    hinge: (x, y) of the hinge line (m); width, height, thickness (m), bottom: height of its
+    lower edge; closed / opened: the door's direction from the hinge (radians from +x) when
+    shut and fully open; opens between ``start`` and ``end`` seconds (closed before, open
+    after, turning at a constant rate in between).
+    """
+
+    hinge: tuple[float, float]
+    width: float = 0.5
+    height: float = 0.8
+    thickness: float = 0.02
+    bottom: float = 0.95
+    closed: float = 0.0
+    opened: float = 1.6
+    start: float = 1.0
+    end: float = 3.0
+
+    def angle(self, time_s: float) -> float:
+        f = np.clip((time_s - self.start) / max(self.end - self.start, 1e-9), 0.0, 1.0)
+        return float(self.closed + f * (self.opened - self.closed))
+
+    def at(self, time_s: float) -> Box:
+        a = self.angle(time_s)
+        d = np.array([np.cos(a), np.sin(a)])
+        c = np.asarray(self.hinge) + d * self.width / 2
+        return Box((float(c[0]), float(c[1]), self.bottom + self.height / 2),
+                   (self.width, self.thickness, self.height), a)
+
+
 def default_occluder() -> Box:
     """A kitchen-table-like box (1.2 x 0.7 x 0.75 m) 0.55 m in front of a subject at the origin."""
     return Box((0.0, 0.75, 0.375), (1.2, 0.7, 0.75))
+
+
+def kitchen_counter() -> Box:
+    """A kitchen counter (1.6 x 0.4 x 0.9 m) 0.4 m in front of a subject at the origin: it hides
+    the lower legs in the ceiling cameras behind it."""
+    return Box((0.0, 0.6, 0.45), (1.6, 0.4, 0.9))
+
+
+def default_door() -> SwingingDoor:
+    """A cupboard door (0.55 x 1.3 m, from 0.5 m up) hinged 0.75 m to the side of a subject at
+    the origin; it swings open towards the subject between 1 and 2.5 s."""
+    return SwingingDoor(hinge=(0.75, -0.35), width=0.55, height=1.3, bottom=0.5, closed=np.pi / 2,
+                        opened=2.9, start=1.0, end=2.5)
 
 
 def default_dynamic_objects(n: int, seed: int = 0) -> list[MovingBox]:

@@ -21,14 +21,16 @@ from ..body.outer import OuterShape
 from ..cameras.camera import Camera, CameraRig
 from ..cameras.rigs import ceiling_rig, circle_rig
 from ..errors import InputError
-from ..io.scene import (frame_name, read_mask, write_ground_truth, write_mask, write_scene_header,
-                        write_scene_meta)
+from ..io.kitchen import write_kitchen_labels, write_kitchen_poses
+from ..io.scene import (frame_name, read_mask, write_ground_truth, write_image, write_mask,
+                        write_scene_header, write_scene_meta)
 from ..render.silhouette import SilhouetteRenderer
 from ..render.zbuffer import ray_ellipsoid_depth
 from ..render.conics import posed_ellipsoids
 from .motion import Motion
 from .noise import SegmentationNoise
-from .objects import Box, MovingBox, project_polygon
+from .colour import DOOR_RGB, TABLE_RGB, colour_frame, ellipsoid_colours, has_hair, room_image, surfaces
+from .objects import Box, MovingBox, SwingingDoor, project_polygon
 
 RIGS = ("circle", "ceiling")
 
@@ -44,7 +46,8 @@ class SceneOptions:
         ``1 +- pct/100`` (sign drawn per length); scale_error_pct: the tracking body's outer
         scale is ``1 + pct/100``.  Both only change what the scene tells the tracker to use.
     occluders: static boxes; they hide the body where nearer to a camera, and their image
-        regions are the blocking layer I_B.  dynamic_objects: moving boxes added to I_F.
+        regions are the blocking layer I_B.  dynamic_objects: moving boxes or swinging doors
+        added to I_F.  colour: also write colour camera images (:mod:`.colour`).
     seed: seeds every random choice (noise per frame is seeded by (seed, frame)).
     """
 
@@ -55,7 +58,8 @@ class SceneOptions:
     length_error_pct: float = 0.0
     scale_error_pct: float = 0.0
     occluders: tuple[Box, ...] = ()
-    dynamic_objects: tuple[MovingBox, ...] = ()
+    dynamic_objects: tuple[MovingBox | SwingingDoor, ...] = ()
+    colour: bool = False
     seed: int = 0
 
     def __post_init__(self):
@@ -128,12 +132,14 @@ def _hide_behind(layer: np.ndarray, region: np.ndarray, box: Box, cam: Camera, d
 
 def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOptions(), *,
                 resume: bool = False, video: bool = False, sheet: bool = True,
-                progress: bool = True) -> Path:
+                labels: dict[str, list[str]] | None = None, progress: bool = True) -> Path:
     """Render ``motion`` as a scene folder (layout in :mod:`torchmocap.io.scene`).
 
     Frames are written as they are rendered; ``resume=True`` keeps the frames an interrupted
     run already wrote (same motion and options).  ``video`` also writes one mask video per
-    camera; ``sheet`` a contact-sheet PNG.  Returns the folder.
+    camera; ``sheet`` a contact-sheet PNG.  The ground truth is also written as a TUM-kitchen
+    ``poses.csv``, and ``labels`` (per stream, one label per frame) as its ``labels.csv``, so
+    the folder is a sequence of the TUM-kitchen layout too.  Returns the folder.
     """
     from tqdm.auto import tqdm
 
@@ -157,6 +163,12 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
     write_ground_truth(out, poses=motion.poses, joints=kin.joints, times=np.arange(T) / motion.fps,
                        render_lengths=model.lengths, render_scale=1.0,
                        tracking_lengths=track_lengths, tracking_scale=track_scale)
+    write_kitchen_poses(out / "poses.csv", model.tables.part_names, kin.translations.numpy(), motion.fps)
+    if labels is not None:
+        for stream, lab in labels.items():
+            if len(lab) != T:
+                raise InputError(f"label stream {stream!r} has {len(lab)} labels for {T} frames")
+        write_kitchen_labels(out / "labels.csv", np.arange(T), {k: list(v) for k, v in labels.items()})
     renderer = SilhouetteRenderer(cams, ell)
     box_regions = [[box.region(c) for c in cams] for box in options.occluders]   # static
     if options.occluders:
@@ -164,8 +176,16 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
             write_mask(out / "blocking" / f"{c.name}.png", ~np.any([r[ci] for r in box_regions], axis=0))
     names = list(model.joint_names)
     joints = kin.joints.numpy()
+    written = [out / "masks"] + ([out / "images"] if options.colour else [])
     todo = [t for t in range(T) if not (resume and all(
-        (out / "masks" / c.name / frame_name(t)).exists() for c in cams))]
+        (d / c.name / frame_name(t)).exists() for c in cams for d in written))]
+    if options.colour:
+        rooms = [room_image(c) for c in cams]
+        colours = ellipsoid_colours(model.tables.part_names, ell.parts.numpy())
+        hair = has_hair(model.tables.part_names, ell.parts.numpy())
+    n_static = len(options.occluders)
+    plates = [surfaces(c, None, None, None, list(options.occluders) + [o.at(0.0) for o in options.dynamic_objects])[0]
+              for c in cams]   # the background plate: the dynamic objects as they stand at frame 0
     chunk = 16
     bar = tqdm(total=len(todo), desc="rendering scene", unit="frame", disable=not progress)
     for s in range(0, len(todo), chunk):
@@ -177,7 +197,8 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
             rng = np.random.default_rng([options.seed, 2, t])
             for ci, cam in enumerate(cams):
                 w, h = cam.size
-                m = masks[k, ci, :h, :w].copy()
+                body = masks[k, ci, :h, :w]
+                m = body.copy()
                 shadow = np.zeros_like(m)
                 if options.noise.shadows:
                     for poly in foot_shadow_polygons(joints[t], names):
@@ -187,16 +208,25 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
                     _hide_behind(m, regions[ci], box, cam, lambda px: ray_ellipsoid_depth(
                         centres[k].numpy(), axes[k].numpy(), cam, px)[0])
                     _hide_behind(shadow, regions[ci], box, cam, lambda px: _floor_depth(cam, px))
-                m |= shadow
                 dyn = np.zeros_like(m)
-                for obj in options.dynamic_objects:
-                    dyn |= obj.at(t / motion.fps).region(cam)
-                m |= dyn
+                if options.dynamic_objects or options.colour:
+                    boxes = list(options.occluders) + [o.at(t / motion.fps) for o in options.dynamic_objects]
+                    ids, depth = surfaces(cam, body, centres[k].numpy(), axes[k].numpy(), boxes)
+                if options.dynamic_objects:   # a moved object hides the body, and where it moved from
+                    dyn = (ids != plates[ci]) & (ids < len(boxes))   # shows the room: both differ
+                    m &= ids >= len(boxes)                           # from the background plate
+                    shadow &= ids == -1
+                m |= shadow | dyn
                 if options.noise.active:
                     m = options.noise.apply(m, rng)
                 write_mask(out / "masks" / cam.name / frame_name(t), m)
                 if options.dynamic_objects:
                     write_mask(out / "dynamic" / cam.name / frame_name(t), dyn)
+                if options.colour:
+                    img = colour_frame(cam, rooms[ci], ids, depth, centres[k].numpy(), axes[k].numpy(), colours,
+                                       hair, [TABLE_RGB] * n_static + [DOOR_RGB] * (len(boxes) - n_static),
+                                       np.random.default_rng([options.seed, 3, t, ci]))
+                    write_image(out / "images" / cam.name / frame_name(t), img)
             bar.update(1)
     bar.close()
     if video:

@@ -13,6 +13,7 @@ Result folder::
     errors.csv, errors.png, summary.json   joint errors against ground truth (scenes only)
     overlay.mp4       with --overlay: the projected model over the masks, cameras tiled
     motion_graph.npz  with --learn: the motion graph grown from this run's uninformed frames
+    appearance.npz    with --environment: the learned appearance model (see .environment)
 
 With ``graph`` (a motion graph of ``torchmocap learn`` or of an earlier ``--learn`` run) every
 frame is tracked in one of the modes of thesis Alg 6.1 (no motion / informed prediction /
@@ -57,7 +58,10 @@ class TrackOptions:
     pose file (its first frame).  body: ``"dataset"`` (the scene's tracking body), ``"mean"``
     or a native pose file (its lengths).  smooth: window of the temporal smoothing (0 = off).
     ignore_blocking: track without the dataset's blocking layers (the control experiment of the
-    layered environment model).
+    layered environment model).  environment: filter the foreground with the appearance model
+    and eqs 5.7-5.9 (needs colour images); appearance_refresh: frames between its refinements;
+    colour_term: with ``environment``, the appearance weight of eqs 5.1-5.4 on the ``"head"``
+    (the thesis's recommendation), the whole ``"body"``, or ``"off"``.
     """
 
     preset: str = "bihs"
@@ -81,6 +85,9 @@ class TrackOptions:
     match_radius: float | None = None
     joint_motion: bool = True
     ignore_blocking: bool = False
+    environment: bool = False
+    appearance_refresh: int = 0
+    colour_term: str = "head"
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
@@ -192,6 +199,13 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
     tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
                       backend=opts.backend, predictor=predictor)
     tracker.start(x0)
+    env = None
+    if opts.environment:
+        from .environment import EnvironmentFilter
+        env = EnvironmentFilter(data, model, scale, opts.appearance_refresh, out / "appearance.npz")
+        if opts.colour_term != "off":
+            from .environment import ColourTerm
+            tracker.colour = ColourTerm(env.model, tracker.renderer, tracker.fk, opts.colour_term)
     meta = {"format": "torchmocap-track", "version": 1, "dataset": str(Path(dataset).resolve()),
             "options": opts.to_json(), "sampler": sampler.summary(), "fps": data.fps,
             "frames": [opts.start, stop], "lengths": model.lengths.tolist(), "scale": scale,
@@ -210,6 +224,8 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
                                   f"finished frame is {rows[-1]['frame']}; cannot resume")
             tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
                             torch.from_numpy(st["last"]))
+            if env is not None:
+                env.resume(rows[-1]["frame"])
     out.mkdir(parents=True, exist_ok=True)
     _atomic_json(out / "track.json", meta)
     resumed_from = len(rows)
@@ -222,7 +238,16 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
                    initial=len(rows), total=stop - opts.start)
         try:
             for t in bar:
-                r = tracker.track(t, data.foreground(t), blocking, refine if t == opts.start else 1)
+                fg, blk, images = data.foreground(t), blocking, None
+                if env is not None:
+                    if env.learned_at is None and opts.init != "default":   # learn from the initial pose
+                        env.learn(t, template, fg, blk)
+                    if env.learned_at is not None:
+                        fg, blk = env.layers(t, fg, blk)
+                        images = data.images(t)
+                r = tracker.track(t, fg, blk, refine if t == opts.start else 1, images=images)
+                if env is not None:
+                    env.learn(t, r.pose, fg, blk)
                 row = _row(r)
                 f.write(json.dumps(row) + "\n")
                 f.flush()

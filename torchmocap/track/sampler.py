@@ -21,7 +21,9 @@ from . import layer_kernels
 from .config import MIN_PARTICLES, AnnealStage, BranchStage, SamplerConfig
 from .particles import ParticleSet, gaussian_noise, weighted_covariance
 
-#: ``score(x (N, D) float64, parts or None) -> (N,) float64 shape errors``
+#: ``score(x (N, D) float64, parts or None) -> (N,) float64 errors``; a score function whose
+#: errors are relative to the batch it scores (the colour term, eq 5.4) says so with an
+#: attribute ``batch_relative = True``, and merged branches are then scored again together.
 ScoreFn = Callable[[torch.Tensor, "tuple[int, ...] | None"], torch.Tensor]
 
 
@@ -103,7 +105,10 @@ class Sampler:
                 b_est = b_est | set(s.estimates)
             outs.append(b_cur)
         merged = ParticleSet.concat(outs)
-        return self.weigh(merged.x.numpy(), merged.errors), b_est
+        errors = merged.errors
+        if getattr(score, "batch_relative", False):     # errors of separate batches do not compare
+            errors = score(merged.x, self.render_sets(b_est))
+        return self.weigh(merged.x.numpy(), errors), b_est
 
     def weigh(self, x: np.ndarray, errors: torch.Tensor) -> ParticleSet:
         """The particle set of poses ``x`` scored ``errors``, weighted by eqs 4.27 and 4.29."""

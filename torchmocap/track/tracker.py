@@ -103,6 +103,7 @@ class Tracker:
                          "informed": Sampler(sampler.scaled(*LOW_VARIANCE), space, parents, sigma),
                          "still": Sampler(sampler.scaled(*STILL), space, parents, sigma)}
         self._previous_fg = None
+        self.colour = None             # an environment.ColourTerm: the appearance weight (eqs 5.1-5.4)
         self.particles: ParticleSet | None = None
         self.hypotheses: torch.Tensor | None = None
         self.last: torch.Tensor | None = None
@@ -128,9 +129,10 @@ class Tracker:
         """``(N,)`` float64 shape errors of reduced poses ``x (N, D)``."""
         return self.renderer.score_poses(x, self.fk, obs, parts).total.double()
 
-    def track(self, frame: int, foreground, blocking=None, refine: int = 1) -> FrameResult:
+    def track(self, frame: int, foreground, blocking=None, refine: int = 1, images=None) -> FrameResult:
         """Track one frame; ``refine`` > 1 runs the sampler that many times on it (used on the
-        first frame when starting from a rough pose)."""
+        first frame when starting from a rough pose).  ``images``: the frame's RGB images, for
+        the appearance weight when :attr:`colour` is set (shape alone without them)."""
         if self.particles is None:
             raise InputError("Tracker.start() must be called with an initial pose first")
         t0 = time.perf_counter()
@@ -145,17 +147,24 @@ class Tracker:
             flags = ["empty"]
         else:
             gen = frame_generator(self.seed, frame)
+            colour = self.colour if images is not None else None
+            if colour is not None:
+                colour.prepare(images, blocking)
 
             def score(x, parts):
                 nonlocal evaluations
                 evaluations += x.shape[0]
-                return self.score(x, obs, parts)
+                e = self.score(x, obs, parts)
+                if colour is not None and colour.applies(parts):
+                    e = colour.combine(e, colour.errors(x))
+                return e
+            score.batch_relative = colour is not None     # errors relative to their batch (eq 5.4)
 
             if self.hypotheses is not None:
                 # one sampler step from each hypothesis; keep the set whose best pose fits best
                 sets = [self.sampler.step(ParticleSet.uniform(h[None].clone()), score, gen)
                         for h in self.hypotheses]
-                fits = [float(score(self.sampler.estimate(p)[None], None)[0]) for p in sets]
+                fits = [float(self.score(self.sampler.estimate(p)[None], obs)[0]) for p in sets]
                 self.particles = sets[int(np.argmin(fits))]
                 self.hypotheses = None
             elif self.predictor is not None:

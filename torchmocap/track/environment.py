@@ -1,0 +1,145 @@
+"""The layered environment model inside a tracking run (thesis 5.2, with the appearance model
+of 5.1.2): each frame's foreground masks and blocking layers pass through eqs 5.7-5.9 with the
+human appearance mask I_H of the colour images before the particles are scored.
+
+The appearance model learns from the initial pose on the first frame (or, starting from the
+rough default pose, from the first frame's estimate) and is refined from the estimate every
+``refresh`` frames; only pixels of the filtered foreground that are not blocked teach it, and
+its outlier gate keeps a bad estimate from teaching it the background.  It is saved to
+``appearance.npz`` in the result folder whenever it changes (the one before is kept as
+``appearance.previous.npz``), and ``--resume`` reads the newest one learned no later than the
+last finished frame, so a resumed run gives the same poses as an uninterrupted one.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..body.kinematics import BodyModel
+from ..body.outer import OuterShape
+from ..errors import InputError
+from ..observe.appearance import AppearanceModel
+from ..observe.layers import environment_layers
+
+
+class EnvironmentFilter:
+    """Eqs 5.7-5.9 per frame with an appearance model learned along the run.
+
+    Args:
+        data: the dataset (needs ``images(t)``: one RGB image per camera); model, scale: the
+        tracking body; refresh: frames between refinements (0: learn once); path: where the
+        model is saved (``appearance.npz``).
+    """
+
+    def __init__(self, data, model: BodyModel, scale: float, refresh: int, path: Path):
+        if getattr(data, "images", lambda t: None)(0) is None:
+            raise InputError(f"{data.root}: the environment model needs colour images "
+                             "(images/<camera>/NNNNNN.png); this dataset has masks only")
+        if refresh < 0:
+            raise InputError(f"--appearance-refresh must be >= 0, got {refresh}")
+        self.data = data
+        self.refresh = int(refresh)
+        self.path = path
+        self.previous = path.with_name(path.stem + ".previous.npz")
+        self.model = AppearanceModel(model, OuterShape(model.tables).primitives(model.lengths, scale))
+        self.learned_at: int | None = None
+
+    def resume(self, last_frame: int) -> None:
+        """Continue a run after ``last_frame``: read the model as it was after that frame."""
+        for p in (self.path, self.previous):
+            frame = self.model.load(p) if p.exists() else None
+            if frame is not None and frame <= last_frame:
+                self.learned_at = frame
+                return
+        raise InputError(f"{self.path}: no saved appearance model of frame <= {last_frame}; "
+                         "cannot resume this run with the environment model, start it again")
+
+    def layers(self, t: int, foreground, blocking) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """``(I'_F, I''_B)`` of frame t (the model must have learned)."""
+        human = [self.model.human_mask(im) for im in self.data.images(t)]
+        return environment_layers(foreground, human, blocking)
+
+    def learn(self, t: int, pose: torch.Tensor, foreground, blocking) -> None:
+        """Learn from frame t with pose ``(87,)`` if it is the first frame or a refresh frame;
+        ``foreground``/``blocking``: the frame's (filtered) layers, restricting the samples."""
+        due = self.learned_at is None or (self.refresh and t - self.learned_at >= self.refresh)
+        if not due:
+            return
+        use = [np.asarray(f, bool) & (True if blocking is None else np.asarray(b, bool))
+               for f, b in zip(foreground, blocking if blocking is not None else foreground)]
+        self.model.observe(pose, self.data.images(t), self.data.cameras, use, refine=self.learned_at is not None)
+        if self.model.observed == 0:
+            raise InputError(f"frame {t}: the appearance model learned nothing (is the body inside "
+                             "the foreground of the colour images?)")
+        self.learned_at = t
+        if self.path.exists():
+            self.path.replace(self.previous)
+        self.model.save(self.path, t)
+
+
+COLOUR_TERMS = ("head", "body", "off")
+
+
+class ColourTerm:
+    """The appearance error e_a (eq 5.1) of particles and its weight (eqs 5.2-5.4).
+
+    ``parts="head"`` (the thesis's recommendation) scores the head ellipsoid only, ``"body"``
+    every ellipsoid (each on its own, see :mod:`torchmocap.render.colour`).  The term applies
+    to a render set that includes those parts; other layers weigh by shape alone.
+
+    Args:
+        appearance: the appearance model (its current distributions are used); renderer: the
+        tracker's silhouette renderer (cameras); fk: the tracker's forward kinematics.
+    """
+
+    def __init__(self, appearance: AppearanceModel, renderer, fk, parts: str = "head",
+                 alpha: float = 0.7, beta: float = 0.3):
+        if parts not in COLOUR_TERMS[:2]:
+            raise InputError(f"unknown colour term {parts!r}; choose one of {COLOUR_TERMS}")
+        self.appearance, self.renderer, self.fk = appearance, renderer, fk
+        self.alpha, self.beta = float(alpha), float(beta)
+        ell = renderer.ellipsoids
+        names = appearance.model.tables.part_names
+        self.ellipsoids = [e for e, p in enumerate(ell.parts.tolist()) if parts == "body" or names[p] == "KO"]
+        self.parts = frozenset(int(ell.parts[e]) for e in self.ellipsoids)
+        self._sub = ell.subset(sorted(self.parts))
+        self._surface, self._version = None, -1
+        self._bits = self._blocking = None
+
+    def prepare(self, images: list[np.ndarray], blocking: list[np.ndarray] | None) -> None:
+        """The frame's colour masks C_I and usable pixels (zero padded to the largest camera)."""
+        sizes = self.renderer.sizes
+        H, W = int(sizes[:, 1].max()), int(sizes[:, 0].max())
+        self._bits = np.zeros((len(sizes), H, W, 3), np.uint32)
+        self._blocking = np.zeros((len(sizes), H, W), bool)
+        for c, img in enumerate(images):
+            h, w = img.shape[:2]
+            self._bits[c, :h, :w] = self.appearance.test_colours(img)
+            self._blocking[c, :h, :w] = True if blocking is None else np.asarray(blocking[c], bool)
+        if self._version != self.appearance.version:
+            self._surface = self.appearance.surface_colours(self.ellipsoids)
+            self._version = self.appearance.version
+
+    def applies(self, parts) -> bool:
+        return parts is None or self.parts <= set(parts)
+
+    def errors(self, x: torch.Tensor) -> torch.Tensor:
+        """``(N,)`` e_a of reduced poses ``x (N, D)`` (1 where no learned colour is visible)."""
+        from ..render.colour import colour_counts
+        from ..render.conics import posed_ellipsoids
+        with torch.no_grad():
+            centres, axes = posed_ellipsoids(self.fk(x), self._sub)
+        m = self.renderer.matrices
+        proj, sim = colour_counts(centres.numpy(), axes.numpy(), m.KR, m.Kt, m.sizes, self._bits,
+                                  self._blocking, self._surface)
+        p, s = proj.sum(1), sim.sum(1)
+        return torch.from_numpy(np.where(p > 0, 1.0 - s / np.maximum(p, 1), 1.0))
+
+    def combine(self, shape_errors: torch.Tensor, appearance_errors: torch.Tensor) -> torch.Tensor:
+        """Eqs 5.2-5.4 as errors: ``1 - (alpha w_s + beta w_a)`` (the sampler's weighting then
+        maps them to [0, 1] as eq 4.27 does, which keeps the particles' order)."""
+        from ..observe.weights import combine_weights, relative_weights
+        return 1.0 - combine_weights(relative_weights(shape_errors.double()),
+                                     relative_weights(appearance_errors.double()), self.alpha, self.beta)
