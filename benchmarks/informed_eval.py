@@ -7,7 +7,11 @@ d.o.f. set, BIHS, seed 0, started from the ground truth of the first frame):
       uninformed 13_29, with match radii of 5 cm (the thesis's eps_sn), 8 and 10 cm (our
       default, --match-radius), with the thesis's successor poses at 10 cm
       (--successor-poses), against uninformed BIHS, and the control: low-variance BIHS without
-      the predictions (--low-variance).
+      the predictions (--low-variance);
+  (c) 13_30 with the neural next-pose model (checkpoints/next_pose_cmu13.pt, trained on the
+      ground truth of 13_29) as a proposal beside the graph (--proposal), also making frames
+      without a graph match informed (--proposal-informs), and as the only motion model (no
+      graph).
 
 Reports per run the share of frames in each mode, the mean time per frame per mode and
 overall, and the joint errors.  Tracks are cached under benchmarks/results/informed, scenes
@@ -60,6 +64,11 @@ def main() -> None:
     rows += [run("13_30_uninformed", "13_30")]
     rows += [run(f"13_30_informed_{int(100 * r)}cm", "13_30", graph=str(graph), match_radius=r) for r in (0.05, 0.08, 0.10)]
     rows += [run("13_30_informed_10cm_successor_poses", "13_30", graph=str(graph), joint_motion=False)]
+    ckpt = str(ROOT / "checkpoints" / "next_pose_cmu13.pt")
+    rows += [run("13_30_informed_10cm_neural_proposals", "13_30", graph=str(graph), proposal=ckpt),
+             run("13_30_informed_10cm_neural_proposals_inform", "13_30", graph=str(graph), proposal=ckpt,
+                 proposal_informs=True),
+             run("13_30_neural_proposals_only", "13_30", proposal=ckpt, proposal_informs=True)]
     rows += [run("13_30_low_variance", "13_30", low_variance=True)]
     base = {r["session"]: r for r in rows if r["run"].endswith("uninformed")}
     lines = ["# Informed prediction with self-trained motion graphs (thesis 6.2.1-6.2.2)", "",

@@ -20,6 +20,10 @@ Runs BIHS (initialised from the ground truth of the first frame) per seed on
                                  head (eqs 5.1-5.4, the default --colour-term head)
   kitchen, environment, no colour term        the same with --colour-term off
   kitchen, environment, refined every 25 frames   --appearance-refresh 25
+  kitchen, perfect dynamic-object filter    the control: eqs 5.7-5.9 with the scene's true
+                                 dynamic-object pixels in place of I_H (what a flawless appearance
+                                 model would give; the rest of the error is the information the
+                                 blocked regions take away)
 
 and reports the joint errors (mean over seeds and per seed), the share of door pixels the
 appearance mask I_H calls human, and the time per frame.  Issue target: the environment model
@@ -55,6 +59,14 @@ RUNS = [("unoccluded", "clean", {}),
         ("kitchen, environment model", "kitchen", {"environment": True}),
         ("kitchen, environment, no colour term", "kitchen", {"environment": True, "colour_term": "off"}),
         ("kitchen, environment, refined every 25 frames", "kitchen", {"environment": True, "appearance_refresh": 25})]
+
+
+def _row(label: str, per_seed: list[dict]) -> dict:
+    row = {"run": label, "mean": float(np.mean([p["mean"] for p in per_seed])), "per_seed": per_seed,
+           "frac_max_le_100": float(np.mean([p["frac_max_le_100"] for p in per_seed])),
+           "seconds_per_frame": float(np.mean([p["seconds_per_frame"] for p in per_seed]))}
+    print(json.dumps({k: v for k, v in row.items() if k != "per_seed"}), flush=True)
+    return row
 
 
 def scene(name: str, kitchen: bool, duration: float) -> Path:
@@ -108,6 +120,40 @@ def mask_figure(path: Path, scene_path: Path, run: Path, frame: int) -> None:
     cv2.imwrite(str(path), cv2.resize(sheet, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)[..., ::-1])
 
 
+def perfect_filter(scene_path: Path, out: Path, seed: int) -> dict:
+    """Track with eqs 5.7-5.9 applied to the scene's true dynamic-object pixels (the control);
+    cached as out/summary.json."""
+    if (out / "summary.json").exists():
+        return json.loads((out / "summary.json").read_text())
+    import time
+
+    import torch
+
+    from torchmocap.body.kinematics import BodyModel
+    from torchmocap.body.pose import PoseSpace, load_dof_set
+    from torchmocap.evaluate.metrics import joint_errors, summarise
+    from torchmocap.observe.layers import environment_layers
+    from torchmocap.track.config import load_sampler
+    from torchmocap.track.tracker import Tracker
+    d = read_scene(scene_path)
+    model = BodyModel(lengths=d.tracking_lengths)
+    space = PoseSpace(model.tables, load_dof_set(model.tables, "tracking"))
+    tracker = Tracker(d.cameras, model, space, load_sampler("bihs", space), d.fps, d.poses[0].double(),
+                      scale=d.tracking_scale, seed=seed)
+    tracker.start(space.from_full(d.poses[:1].double())[0])
+    poses, secs = [], []
+    for t in range(len(d)):
+        fg, blk = environment_layers(d.foreground(t), [~m for m in d.dynamic(t)], d.blocking())
+        t0 = time.perf_counter()
+        poses.append(tracker.track(t, fg, blk).pose)
+        secs.append(time.perf_counter() - t0)
+    s = {"seed": seed, "seconds_per_frame": float(np.median(secs)), "door_pixels_human": None,
+         **summarise(joint_errors(model, torch.stack(poses), d.joints)).as_dict()}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(s, indent=2))
+    return s
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=3, help="tracking seeds per run (default 3)")
@@ -121,18 +167,19 @@ def main() -> None:
         per_seed = []
         for seed in range(args.seeds):
             out = OUT / "runs" / f"{args.duration:g}s" / f"{label.replace(', ', '_').replace(' ', '_')}_seed{seed}"
-            s = api.track_dataset(scenes[which], out, preset="bihs", seed=seed, resume=True, **options)
+            if not complete(out, "track.json"):                   # a finished run is reused as it is
+                api.track_dataset(scenes[which], out, preset="bihs", seed=seed, resume=True, **options)
+            s = json.loads((out / "summary.json").read_text())
             e = np.loadtxt(out / "errors.csv", delimiter=",", skiprows=1)
             if seed == 0:
                 curves[label] = (e[:, 1], e[:, 2])
             leak = door_leak(out, scenes[which]) if options.get("environment") else None
-            per_seed.append({"seed": seed, "seconds_per_frame": s.seconds_per_frame, "door_pixels_human": leak,
-                             **s.errors})
-        mean = float(np.mean([p["mean"] for p in per_seed]))
-        rows.append({"run": label, "mean": mean, "per_seed": per_seed,
-                     "frac_max_le_100": float(np.mean([p["frac_max_le_100"] for p in per_seed])),
-                     "seconds_per_frame": float(np.mean([p["seconds_per_frame"] for p in per_seed]))})
-        print(json.dumps({k: v for k, v in rows[-1].items() if k != "per_seed"}), flush=True)
+            per_seed.append({"seed": seed, "seconds_per_frame": s["seconds_per_frame_median"],
+                             "door_pixels_human": leak, **s["joint_errors_mm"]})
+        rows.append(_row(label, per_seed))
+    rows.append(_row("kitchen, perfect dynamic-object filter", [
+        perfect_filter(scenes["kitchen"], OUT / "runs" / f"{args.duration:g}s" / f"perfect_filter_seed{seed}", seed)
+        for seed in range(args.seeds)]))
     base = rows[0]["mean"]
     lines = ["# Layered environment model with appearance filtering (thesis 5.2) on a synthetic kitchen", "",
              f"CMU 13_29 from 20 s, {args.duration:g} s, 4 ceiling cameras, 384x288, colour images, BIHS, "

@@ -246,3 +246,33 @@ def test_colour_counts_kernel_matches_the_oracle(colour_scene):
     assert proj[0].sum() > 50
     e_a = 1 - sim.sum(1) / proj.sum(1)
     assert e_a[0] < 0.25 and e_a[0] < min(e_a[1], e_a[4])         # better than turned by 1 rad
+
+
+def test_colour_term_weighs_head_stages_and_eq_5_4(colour_scene):
+    from torchmocap.body.pose import PoseSpace, load_dof_set
+    from torchmocap.track.config import load_sampler
+    from torchmocap.track.environment import ColourTerm
+    from torchmocap.track.sampler import Sampler
+    d, am = _learned(colour_scene)
+    model = am.model
+    space = PoseSpace(model.tables, load_dof_set(model.tables, "tracking"))
+    tracker = Tracker(d.cameras, model, space, load_sampler("bihs_fast", space), d.fps, d.poses[0].double())
+    ct = ColourTerm(am, tracker.renderer, tracker.fk, space)
+    head = [i for i, n in enumerate(space.names) if n.startswith("HS.")]
+    assert ct.applies(None, head) and ct.applies(None, [0] + head)
+    assert not ct.applies(None, [0, 1, 2]) and not ct.applies(None, ()) and not ct.applies(None, None)
+    assert not ct.applies((0, 1), head)                         # the head is not drawn
+    e = ct.combine(torch.tensor([1.0, 2.0, 3.0]), torch.tensor([0.5, 0.1, 0.9]))
+    assert torch.allclose(e, torch.tensor([0.15, 0.35, 1.0], dtype=torch.float64))   # 1 - (0.7 w_s + 0.3 w_a)
+    # a batch-relative score function is told each stage's parameters, and merged branches are
+    # re-scored with none
+    calls = []
+
+    def score(x, parts, params=None):
+        calls.append(params)
+        return torch.rand(len(x), dtype=torch.float64)
+    score.batch_relative = True
+    sampler = Sampler(load_sampler("bihs_fast", space), space, model.parents.tolist(), tracker.sampler.sigma)
+    from torchmocap.track.particles import ParticleSet
+    sampler.step(ParticleSet.uniform(space.from_full(d.poses[:1].double())), score, torch.Generator().manual_seed(0))
+    assert () in calls and any(c and set(head) <= set(c) for c in calls) and None not in calls

@@ -245,3 +245,32 @@ def test_predictor_matches_known_motion_and_learns_new_motion(model):
     still = [np.zeros((20, 30), bool)]
     moved = [np.pad(np.ones((5, 5), bool), ((0, 15), (0, 25)))]
     assert p.is_still(still, still) and not p.is_still(moved, still)
+
+
+def test_neural_proposal_inverse_kinematics_and_candidates(model):
+    """The next-pose checkpoint's proposals: IK recovers the joints of a known pose from a start
+    0.1 rad away, and the proposals are poses of the d.o.f. set inside its limits."""
+    from pathlib import Path
+
+    from torchmocap.body import PoseSpace, load_dof_set
+    from torchmocap.errors import InputError
+    from torchmocap.motion.proposal import NeuralProposal
+    from torchmocap.sim.motion import builtin_motion
+    ckpt = Path(__file__).resolve().parents[1] / "checkpoints" / "next_pose_cmu13.pt"
+    space = PoseSpace(model.tables, load_dof_set(model.tables, "tracking"))
+    poses = space.clamp(space.from_full(builtin_motion(model, 20)))
+    prop = NeuralProposal(ckpt, model, space, torch.zeros(model.full_dim, dtype=torch.float64))
+    target = prop._joints(poses[10:11].numpy())[0]
+    start = poses[10].numpy() + np.where(np.arange(space.dim) >= 6, 0.1, 0.0)
+    start = np.clip(start, space.lower.numpy(), space.upper.numpy())
+    err = [np.linalg.norm(prop._joints(prop.inverse_kinematics(start, target, k)[None])[0] - target, axis=1).mean()
+           for k in (1, 3, 10)]
+    assert err[0] > err[1] > err[2] and err[2] < 0.001          # converges (float32 FK: ~0.1 mm floor)
+    assert len(prop.propose(poses[0])) == 0                    # nothing observed yet
+    for x in poses[:10]:
+        prop.observe(x)
+    cand = prop.propose(poses[9])
+    assert cand.shape == (2, space.dim)
+    assert bool(((cand >= space.lower - 1e-9) & (cand <= space.upper + 1e-9)).all())
+    with pytest.raises(InputError, match="next_pose"):
+        NeuralProposal(ckpt.with_name("activity_cmu13.pt"), model, space, torch.zeros(model.full_dim))

@@ -214,3 +214,35 @@ def test_kitchen_evaluation_local_and_dask_agree(model, tmp_path):
     assert json.loads((tmp_path / "local" / "results" / "seq3.json").read_text())["train"] == ["seq1", "seq2"]
     with pytest.raises(InputError, match="no sequences named"):
         run_kitchen(tmp_path / "data", tmp_path / "x", train=["nope"])
+
+
+def test_kitchen_tracks_video_sequences_first(model, tmp_path):
+    """`kitchen --track`: two labelled synthetic scenes are tracked as work units (local pool),
+    then recognised leave-one-out on the tracked poses; a re-run reuses the finished tracks."""
+    import torch
+
+    from _activities import activity_poses
+    from torchmocap.recognize.kitchen import run_kitchen
+    from torchmocap.sim.motion import Motion
+    from torchmocap.sim.scene import SceneOptions, write_scene
+    for name, order in (("a", ("step", "wave")), ("b", ("wave", "step"))):
+        poses = torch.cat([activity_poses(model, k, 40, heading=0.5 * (name == "b")) for k in order])
+        kernel = torch.ones(1, 1, 9, dtype=torch.float64) / 9   # a smooth change of activity, not a jump
+        poses = torch.nn.functional.conv1d(torch.nn.functional.pad(poses.T[:, None], (4, 4), mode="replicate"),
+                                           kernel)[:, 0].T.contiguous()
+        motion = Motion(poses, model.lengths, 25.0, name).restricted("tracking")
+        write_scene(tmp_path / "data" / name, motion, SceneOptions(size=(192, 144)), sheet=False, progress=False,
+                    labels={"trunk": [k for k in order for _ in range(40)]})
+    opts = {"preset": "bihs_fast", "particles_scale": 0.5}
+    res = run_kitchen(tmp_path / "data", tmp_path / "out", engine="local", workers=2, track=opts)
+    assert sorted(res["tracking"]) == ["a", "b"] and all(v["frames"] == 80 for v in res["tracking"].values())
+    assert all(v["mean_joint_error_mm"] < 40 for v in res["tracking"].values())
+    assert (tmp_path / "out" / "tracks" / "a" / "labels.csv").exists()
+    truth = run_kitchen(tmp_path / "data", tmp_path / "gt", engine="local", workers=1)   # on the scenes' poses.csv
+    assert res["streams"]["trunk"]["accuracy"] > truth["streams"]["trunk"]["accuracy"] - 0.25 > 0.5
+    assert "mean joint error (mm)" in (tmp_path / "out" / "report.md").read_text()
+    mtime = (tmp_path / "out" / "tracks" / "a" / "frames.jsonl").stat().st_mtime_ns
+    run_kitchen(tmp_path / "data", tmp_path / "out", engine="local", workers=2, track=opts)
+    assert (tmp_path / "out" / "tracks" / "a" / "frames.jsonl").stat().st_mtime_ns == mtime
+    with pytest.raises(InputError, match="cameras.toml, masks, labels.csv"):
+        run_kitchen(tmp_path / "out" / "tracks", tmp_path / "x", track=opts)

@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 
@@ -30,6 +31,25 @@ def test_retarget_cmu_amc_residual():
                  shape_iters=300, pose_iters=150, progress=False)
     assert r.poses.shape == (len(src.positions), 87)
     assert r.residuals.mean() < 0.020
+
+
+def test_retarget_pose2sim_keypoints():
+    """Pose2Sim's TRC keypoints (in its calibration's world frame) retarget onto our body, and
+    the fitted body projects onto the keypoints in every camera."""
+    src = load_source(data_file("pose2sim_demo", "pose2sim_output", "S00_P00_T01_BalancingTrial_0-100.trc"),
+                      stride=20)
+    assert src.correspondence == "pose2sim" and src.fps == 3.0
+    r = retarget(src.positions, src.names, load_correspondence("pose2sim"), shape_iters=300, pose_iters=150,
+                 progress=False)
+    assert r.residuals.mean() < 0.020
+    from torchmocap.body import BodyModel
+    from torchmocap.io.calibration import read_toml_calibration
+    cams = read_toml_calibration(data_file("pose2sim_demo", "calibration", "Calib_scene.toml"))
+    hip = BodyModel(lengths=r.lengths)(r.poses[:1]).translations[0, BodyModel().tables.part_index("OSL")].numpy()
+    key = src.positions[0, src.names.index("LHip")]
+    for c in cams:
+        uv = cv2.projectPoints(np.stack([hip, key]), cv2.Rodrigues(c.R)[0], c.t, c.K, c.dist)[0][:, 0]
+        assert np.linalg.norm(uv[0] - uv[1]) < 15                  # pixels of 1088x1920
 
 
 def test_retarget_errors():

@@ -369,7 +369,7 @@ def test_converges_from_a_half_metre_pelvis_offset(scene, model, space):
 
 def test_informed_tracking_learns_then_predicts(scene, tmp_path):
     """--learn grows a graph from uninformed frames; --graph then tracks the same motion mostly
-    informed, with far fewer evaluations; --resume is refused for informed runs."""
+    informed, with far fewer evaluations."""
     learn = track(scene, tmp_path / "learn", TrackOptions(learn=True), progress=False)
     assert set(learn.modes) <= {"uninformed", "informed", "still"}
     graph = tmp_path / "learn" / "motion_graph.npz"
@@ -379,5 +379,49 @@ def test_informed_tracking_learns_then_predicts(scene, tmp_path):
     assert inf.modes["informed"]["evaluations_per_frame"] < 0.3 * learn.modes["uninformed"]["evaluations_per_frame"]
     assert inf.errors["mean"] < 40
     assert "mode" in (tmp_path / "inf" / "stats.csv").read_text().splitlines()[0]
-    with pytest.raises(InputError, match="resume is not supported"):
-        track(scene, tmp_path / "inf", TrackOptions(graph=str(graph)), resume=True, progress=False)
+
+
+def test_informed_runs_resume_exactly(model, tmp_path, monkeypatch):
+    """--learn and --graph runs interrupted late resume to the uninterrupted poses and graph:
+    the vertices added so far are replayed from graph_log.jsonl, the predictor's state comes
+    back with the particles (64 frames: the 2 s insertion delay passes at frame 50)."""
+    from torchmocap.motion.graph import load_graph
+    motion = Motion(builtin_motion(model, 64), model.lengths, 25.0, "built-in").restricted("tracking")
+    sc = write_scene(tmp_path / "s", motion, SceneOptions(size=(128, 96)), sheet=False, progress=False)
+    learn = TrackOptions(preset="bihs_fast", particles_scale=0.3, learn=True)
+    track(sc, tmp_path / "full", learn, progress=False)
+    logged = (tmp_path / "full" / "graph_log.jsonl").read_text().splitlines()
+    assert 5 < len(logged) <= 14 and json.loads(logged[0])["at"] >= 50
+    _interrupted_run(monkeypatch, sc, tmp_path / "cut", learn, at_call=58)
+    with open(tmp_path / "cut" / "graph_log.jsonl", "a") as f:
+        f.write('{"at": 57, "pending": {"fra')                  # torn by the crash
+    track(sc, tmp_path / "cut", learn, resume=True, progress=False)
+    for name in ("poses.npz", "motion_graph.npz"):
+        a, b = np.load(tmp_path / "full" / name), np.load(tmp_path / "cut" / name)
+        key = "poses" if name == "poses.npz" else "snippets"
+        assert np.array_equal(a[key], b[key]), name
+    assert len(load_graph(tmp_path / "cut" / "motion_graph.npz")) > 0
+    informed = TrackOptions(preset="bihs_fast", particles_scale=0.3, graph=str(tmp_path / "full" / "motion_graph.npz"))
+    track(sc, tmp_path / "inf", informed, progress=False)
+    _interrupted_run(monkeypatch, sc, tmp_path / "inf_cut", informed, at_call=40)
+    track(sc, tmp_path / "inf_cut", informed, resume=True, progress=False)
+    a, b = (np.load(tmp_path / d / "poses.npz")["poses"] for d in ("inf", "inf_cut"))
+    assert np.array_equal(a, b)
+    modes = [json.loads(line)["mode"] for line in (tmp_path / "inf" / "frames.jsonl").read_text().splitlines()]
+    assert "informed" in modes[40:]
+
+
+def test_neural_proposals_inform_frames_and_resume(scene, tmp_path, monkeypatch):
+    """--proposal with --proposal-informs and no graph: every frame after the first two is
+    informed by the next-pose model's candidates; an interrupted run resumes exactly."""
+    from pathlib import Path
+    ckpt = str(Path(__file__).resolve().parents[1] / "checkpoints" / "next_pose_cmu13.pt")
+    opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=10, proposal=ckpt, proposal_informs=True)
+    full = track(scene, tmp_path / "full", opts, progress=False)
+    rows = [json.loads(line) for line in (tmp_path / "full" / "frames.jsonl").read_text().splitlines()]
+    assert rows[0]["mode"] == "uninformed" and all(r["mode"] == "informed" for r in rows[2:])
+    assert full.errors["mean"] < 40
+    _interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=6)
+    track(scene, tmp_path / "cut", opts, resume=True, progress=False)
+    a, b = (np.load(tmp_path / d / "poses.npz")["poses"] for d in ("full", "cut"))
+    assert np.array_equal(a, b)

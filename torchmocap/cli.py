@@ -31,13 +31,14 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("info", help="summarise the body model and its d.o.f. sets",
                    description="Prints parts, endpoints, d.o.f. set sizes and the outer shape.")
 
-    r = sub.add_parser("retarget", help="fit our body to CMU AMC/ASF or BVH mocap",
+    r = sub.add_parser("retarget", help="fit our body to CMU AMC/ASF or BVH mocap or TRC keypoints",
                        description="Fits inner lengths and per-frame poses of our body model to "
                        "the joints of another skeleton and writes a native pose file (.npz).")
-    r.add_argument("source", help="mocap file: .amc (with --asf or an ASF next to it) or .bvh")
+    r.add_argument("source", help="mocap file: .amc (with --asf or an ASF next to it), .bvh, or a .trc of "
+                   "Pose2Sim's keypoints (in its calibration's world frame: the fit can initialise `track --init`)")
     r.add_argument("--out", required=True, help="output pose file (.npz)")
     r.add_argument("--asf", help="ASF skeleton for an AMC file (default: <subject>.asf next to it)")
-    r.add_argument("--correspondence", help="joint correspondence: cmu_asf, cmu_bvh or a YAML "
+    r.add_argument("--correspondence", help="joint correspondence: cmu_asf, cmu_bvh, pose2sim or a YAML "
                    "file (default: by file type)")
     r.add_argument("--stride", type=int, default=1, help="use every n-th frame (default: %(default)s)")
     r.add_argument("--bvh-unit", type=float, default=0.01,
@@ -245,6 +246,13 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --environment: the appearance weight (thesis eqs 5.1-5.4, alpha 0.7 shape + beta 0.3 "
                    "colour) on the head only (default, the thesis's recommendation: it steadies the head's "
                    "orientation), on every body part (slower), or off")
+    t.add_argument("--proposal", metavar="CKPT",
+                   help="a next-pose checkpoint (training/, e.g. checkpoints/next_pose_cmu13.pt) whose predicted "
+                   "poses join the motion graph's as candidates of informed frames (with no --graph/--learn: an "
+                   "empty graph)")
+    t.add_argument("--proposal-informs", action="store_true",
+                   help="with --proposal: its candidates alone make a frame informed (low-variance search around "
+                   "the best candidate) when the graph has no match")
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
@@ -324,6 +332,15 @@ def _parser() -> argparse.ArgumentParser:
     kt.add_argument("--scheduler", help="address of a running Dask scheduler (implies --engine dask)")
     kt.add_argument("--relax", type=float, default=2.0, help="unknown threshold in eps_sn (default: %(default)s)")
     kt.add_argument("--smoothing", choices=["hmm", "none"], default="hmm", help="label smoothing (default: %(default)s)")
+    kt.add_argument("--track", action="store_true",
+                    help="the sequences are video sequences (scene or mask folders with labels.csv, e.g. from "
+                    "`scene --kitchen --labels`): track each first (a work unit of the same engine, into "
+                    "OUT/tracks/<sequence>/, resumed on a re-run) and recognise on the tracked poses")
+    kt.add_argument("--preset", default="bihs", help="with --track: sampler preset (default: %(default)s)")
+    kt.add_argument("--init", default="dataset",
+                    help="with --track: initial pose, dataset (scenes) or default (default: %(default)s)")
+    kt.add_argument("--environment", action="store_true",
+                    help="with --track: the layered environment model with appearance filtering (colour images)")
     return p
 
 
@@ -414,6 +431,7 @@ def main(argv: list[str] | None = None) -> int:
                                   graph=args.graph, learn=args.learn, low_variance=args.low_variance,
                                   ignore_blocking=args.no_blocking, environment=args.environment,
                                   appearance_refresh=args.appearance_refresh, colour_term=args.colour_term,
+                                  proposal=args.proposal, proposal_informs=args.proposal_informs,
                                   match_radius=args.match_radius, joint_motion=not args.successor_poses)
             print(f"tracked {s.frames} frames into {s.out}"
                   + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
@@ -442,7 +460,10 @@ def main(argv: list[str] | None = None) -> int:
             from .recognize.kitchen import run_kitchen
             summ = run_kitchen(args.root, args.out, train=args.train, engine="dask" if args.scheduler else args.engine,
                                workers=args.workers, scheduler=args.scheduler, relax=args.relax,
-                               smoothing=args.smoothing)
+                               smoothing=args.smoothing,
+                               track={"preset": args.preset, "init": args.init, "environment": args.environment,
+                                      "body": "dataset" if args.init == "dataset" else "mean"}
+                               if args.track else None)
             for s, v in summ["streams"].items():
                 print(f"stream {s}: frame accuracy {100 * v['accuracy']:.1f} % over {v['frames']} frames of "
                       f"{len(summ['sequences'])} test sequences")

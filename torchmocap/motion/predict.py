@@ -17,9 +17,16 @@
   linked to the previously inserted vertex or, right after informed frames, to the vertex
   whose prediction won the last informed frame; new vertices wait ``delay`` seconds before
   they join the graph, so that a new motion is not matched with itself at once.
+
+For ``--resume`` the predictor's state after a frame is plain data (:meth:`state`, kept with
+the particle set), and every vertex it adds to the graph is appended to a log
+(:meth:`MotionPredictor.__init__` ``log``: one JSON line per vertex, with the frame it was added
+at); :meth:`restore` replays the log up to the last finished frame onto the graph the run
+started from, which rebuilds the grown graph exactly.
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,7 +70,7 @@ class MotionPredictor:
     """
 
     def __init__(self, graph: MotionGraph, model: BodyModel, fps: float, *, learn: bool = True,
-                 settings: PredictionSettings | None = None, name: str = "tracked"):
+                 settings: PredictionSettings | None = None, name: str = "tracked", log=None):
         if len(graph) and np.isnan(graph.poses).any():
             raise InputError("the motion graph holds vertices without poses (learned from joint "
                              "positions only, e.g. TUM-kitchen CSV); predictions need pose files")
@@ -81,6 +88,7 @@ class MotionPredictor:
         self._last_vertex: int | None = None       # the vertex a new one links to
         self._previous_mode = "uninformed"
         self._winner: int | None = None
+        self.log = log                             # a text file: one JSON line per added vertex
 
     # -- frame differencing -----------------------------------------------------------------
     def is_still(self, foreground, previous) -> bool:
@@ -156,9 +164,47 @@ class MotionPredictor:
         while self._pending and (everything or frame - self._pending[0]["frame"] >= self.settings.delay * self.fps):
             p = self._pending.pop(0)
             pred = p["link"][1] if p["link"][0] == "vertex" else self._last_vertex
-            self._last_vertex = self.graph.add_vertex(p["snippet"], p["joints"], self.seq, p["frame"],
-                                                      predecessor=pred, pose=p["pose"])
+            self._add(p, pred)
+            if self.log is not None:
+                self.log.write(json.dumps({"at": frame, "pending": _plain(p), "predecessor": pred}) + "\n")
+                self.log.flush()
+
+    def _add(self, p: dict, predecessor: int | None) -> None:
+        self._last_vertex = self.graph.add_vertex(p["snippet"], p["joints"], self.seq, p["frame"],
+                                                  predecessor=predecessor, pose=p["pose"])
 
     def finish(self) -> None:
         """Insert the vertices still waiting for their delay (end of the sequence)."""
         self._commit(0, everything=True)
+
+    # -- resuming ---------------------------------------------------------------------------
+    def state(self) -> str:
+        """The online state after the last observed frame, as a JSON string."""
+        return json.dumps({"kept": [k.tolist() for k in self._history.kept],
+                           "pending": [_plain(p) for p in self._pending], "last_vertex": self._last_vertex,
+                           "previous_mode": self._previous_mode, "winner": self._winner})
+
+    def restore(self, state: str, log_lines: list[str], last_frame: int) -> None:
+        """Continue after ``last_frame``: replay the logged vertices added up to it onto the
+        graph (the one the run started from), then take the saved ``state``."""
+        for line in log_lines:
+            e = json.loads(line)
+            if e["at"] <= last_frame:
+                self._add(_unplain(e["pending"]), e["predecessor"])
+        st = json.loads(state)
+        self._history.kept = [np.asarray(k, np.float64) for k in st["kept"]]
+        self._pending = [_unplain(p) for p in st["pending"]]
+        self._last_vertex, self._previous_mode, self._winner = st["last_vertex"], st["previous_mode"], st["winner"]
+
+
+def _plain(p: dict) -> dict:
+    """A pending vertex as JSON data (floats round-trip exactly through ``repr``)."""
+    return {"frame": p["frame"], "snippet": np.asarray(p["snippet"], np.float64).tolist(),
+            "joints": np.asarray(p["joints"]).tolist(), "pose": np.asarray(p["pose"]).tolist(),
+            "link": list(p["link"])}
+
+
+def _unplain(d: dict) -> dict:
+    return {"frame": int(d["frame"]), "snippet": np.asarray(d["snippet"], np.float32),
+            "joints": np.asarray(d["joints"], np.float64), "pose": np.asarray(d["pose"], np.float64),
+            "link": tuple(d["link"])}

@@ -10,6 +10,7 @@ from ..errors import InputError
 from ..io._text import Y_UP_TO_Z_UP
 from ..io.asf_amc import amc_positions, read_amc, read_asf
 from ..io.bvh import read_bvh
+from ..io.trc import read_trc
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,8 @@ class SourceMotion:
 
 def load_source(path: str | Path, asf: str | Path | None = None, bvh_unit: float = 0.01,
                 stride: int = 1) -> SourceMotion:
-    """Read an AMC (with its ASF) or a BVH file; every ``stride``-th frame."""
+    """Read an AMC (with its ASF), a BVH or a TRC marker file (Pose2Sim's keypoints, in the
+    world frame of its calibration); every ``stride``-th frame."""
     path = Path(path)
     if stride < 1:
         raise InputError(f"stride must be >= 1, got {stride}")
@@ -43,4 +45,7 @@ def load_source(path: str | Path, asf: str | Path | None = None, bvh_unit: float
         m = read_bvh(path)
         pos = m.positions(bvh_unit)[::stride]
         return SourceMotion(pos @ Y_UP_TO_Z_UP.T, m.names, m.fps / stride, "cmu_bvh")
-    raise InputError(f"{path}: unknown mocap format (expected .amc or .bvh)")
+    if path.suffix.lower() == ".trc":
+        t = read_trc(path)
+        return SourceMotion(t.positions_z_up("pose2sim")[::stride], t.names, t.fps / stride, "pose2sim")
+    raise InputError(f"{path}: unknown mocap format (expected .amc, .bvh or .trc)")

@@ -87,14 +87,17 @@ class ColourTerm:
 
     ``parts="head"`` (the thesis's recommendation) scores the head ellipsoid only, ``"body"``
     every ellipsoid (each on its own, see :mod:`torchmocap.render.colour`).  The term applies
-    to a render set that includes those parts; other layers weigh by shape alone.
+    to the layers of stages that estimate parameters of those parts (with the head: the head's
+    own partition, and the first APF, whose parameters include the head's) and render them;
+    other layers, and the re-weighting of merged branches, weigh by shape alone.
 
     Args:
         appearance: the appearance model (its current distributions are used); renderer: the
-        tracker's silhouette renderer (cameras); fk: the tracker's forward kinematics.
+        tracker's silhouette renderer (cameras); fk: the tracker's forward kinematics; space:
+        its d.o.f. set.
     """
 
-    def __init__(self, appearance: AppearanceModel, renderer, fk, parts: str = "head",
+    def __init__(self, appearance: AppearanceModel, renderer, fk, space, parts: str = "head",
                  alpha: float = 0.7, beta: float = 0.3):
         if parts not in COLOUR_TERMS[:2]:
             raise InputError(f"unknown colour term {parts!r}; choose one of {COLOUR_TERMS}")
@@ -104,6 +107,7 @@ class ColourTerm:
         names = appearance.model.tables.part_names
         self.ellipsoids = [e for e, p in enumerate(ell.parts.tolist()) if parts == "body" or names[p] == "KO"]
         self.parts = frozenset(int(ell.parts[e]) for e in self.ellipsoids)
+        self.params = frozenset(i for i in range(space.dim) if set(space.parts_of([i])) & self.parts)
         self._sub = ell.subset(sorted(self.parts))
         self._surface, self._version = None, -1
         self._bits = self._blocking = None
@@ -122,8 +126,9 @@ class ColourTerm:
             self._surface = self.appearance.surface_colours(self.ellipsoids)
             self._version = self.appearance.version
 
-    def applies(self, parts) -> bool:
-        return parts is None or self.parts <= set(parts)
+    def applies(self, parts, params) -> bool:
+        """Whether a layer rendering ``parts`` (None: all) that estimates ``params`` weighs colour."""
+        return bool(params) and bool(self.params & set(params)) and (parts is None or self.parts <= set(parts))
 
     def errors(self, x: torch.Tensor) -> torch.Tensor:
         """``(N,)`` e_a of reduced poses ``x (N, D)`` (1 where no learned colour is visible)."""

@@ -6,7 +6,9 @@ Result folder::
                       "complete"; written atomically
     frames.jsonl      one JSON line per finished frame (pose, evaluations, time, shape error,
                       flags), appended and flushed as each frame finishes
-    state.npz         the particle set after the last finished frame (atomic), for --resume
+    state.npz         the particle set (and the motion predictor's state) after the last finished
+                      frame (atomic), for --resume
+    graph_log.jsonl   with --learn: the vertices added to the motion graph, one per line, for --resume
     poses.npz         native pose sequence (also poses_smoothed.npz with --smooth)
     poses.bvh, poses.csv   BVH and TUM-kitchen CSV (of the smoothed poses with --smooth)
     stats.csv         per frame: evaluations, seconds, shape error, foreground, flags
@@ -61,7 +63,10 @@ class TrackOptions:
     layered environment model).  environment: filter the foreground with the appearance model
     and eqs 5.7-5.9 (needs colour images); appearance_refresh: frames between its refinements;
     colour_term: with ``environment``, the appearance weight of eqs 5.1-5.4 on the ``"head"``
-    (the thesis's recommendation), the whole ``"body"``, or ``"off"``.
+    (the thesis's recommendation), the whole ``"body"``, or ``"off"``.  proposal: a next-pose
+    checkpoint whose predictions join the graph's as candidates of informed frames
+    (:mod:`torchmocap.motion.proposal`); proposal_informs: its candidates alone make a frame
+    informed (without a graph: every moving frame).
     """
 
     preset: str = "bihs"
@@ -88,6 +93,8 @@ class TrackOptions:
     environment: bool = False
     appearance_refresh: int = 0
     colour_term: str = "head"
+    proposal: str | None = None
+    proposal_informs: bool = False
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
@@ -114,8 +121,9 @@ def _atomic_json(path: Path, data: dict) -> None:
 def _save_state(path: Path, frame: int, tracker: Tracker) -> None:
     p = tracker.particles
     tmp = path.with_name("state.tmp.npz")
+    predictor = "" if tracker.predictor is None else tracker.predictor.state()
     np.savez(tmp, frame=frame, x=p.x.numpy(), errors=p.errors.numpy(), log_w=p.log_w.numpy(),
-             last=tracker.last.numpy())
+             last=tracker.last.numpy(), predictor=np.array(predictor))
     tmp.replace(path)
 
 
@@ -152,17 +160,34 @@ def _initial(opts: TrackOptions, data, model: BodyModel, space: PoseSpace) -> tu
     return full, x, 1
 
 
-def _read_frames(path: Path) -> list[dict]:
-    """Finished frames of frames.jsonl (a torn last line from a crash is dropped)."""
-    rows = []
+def _read_lines(path: Path) -> list[str]:
+    """The complete JSON lines of a log written line by line (a torn last line from a crash
+    is dropped)."""
+    lines = []
     if not path.exists():
-        return rows
+        return lines
     for line in path.read_text().splitlines():
         try:
-            rows.append(json.loads(line))
+            json.loads(line)
         except json.JSONDecodeError:
             break
-    return rows
+        lines.append(line)
+    return lines
+
+
+def _restore_predictor(out: Path, last: int, predictor, state: str, learn: bool) -> None:
+    """The motion predictor as it was after frame ``last``: the graph's logged vertices up to
+    it replayed, the saved online state; the log loses the vertices of an unfinished frame."""
+    lines = _read_lines(out / "graph_log.jsonl") if learn else []
+    lines = [ln for ln in lines if json.loads(ln)["at"] <= last]
+    predictor.restore(state, lines, last)
+    if learn:
+        (out / "graph_log.jsonl").write_text("".join(ln + "\n" for ln in lines))
+
+
+def _read_frames(path: Path) -> list[dict]:
+    """Finished frames of frames.jsonl (a torn last line from a crash is dropped)."""
+    return [json.loads(line) for line in _read_lines(path)]
 
 
 def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOptions(), *,
@@ -185,12 +210,9 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
         raise InputError(f"frame range {opts.start}..{stop - 1} is empty (the dataset has {len(data)} frames)")
     template, x0, refine = _initial(opts, data, model, space)
     predictor = None
-    if opts.graph or opts.learn:
+    if opts.graph or opts.learn or opts.proposal:
         from ..motion.graph import MotionGraph, load_graph
         from ..motion.predict import MotionPredictor, PredictionSettings
-        if resume:
-            raise InputError("--resume is not supported for informed tracking (--graph/--learn): "
-                             "the motion graph's online state is not saved per frame; start the run again")
         graph = load_graph(opts.graph) if opts.graph else MotionGraph()
         predictor = MotionPredictor(graph, model, data.fps, learn=opts.learn, name=str(dataset),
                                     settings=PredictionSettings(**({} if opts.match_radius is None else
@@ -198,6 +220,10 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
                                                                 joint_motion=opts.joint_motion))
     tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
                       backend=opts.backend, predictor=predictor)
+    if opts.proposal:
+        from ..motion.proposal import NeuralProposal
+        tracker.proposal = NeuralProposal(opts.proposal, model, space, template)
+        tracker.proposal_informs = opts.proposal_informs
     tracker.start(x0)
     env = None
     if opts.environment:
@@ -205,7 +231,7 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
         env = EnvironmentFilter(data, model, scale, opts.appearance_refresh, out / "appearance.npz")
         if opts.colour_term != "off":
             from .environment import ColourTerm
-            tracker.colour = ColourTerm(env.model, tracker.renderer, tracker.fk, opts.colour_term)
+            tracker.colour = ColourTerm(env.model, tracker.renderer, tracker.fk, space, opts.colour_term)
     meta = {"format": "torchmocap-track", "version": 1, "dataset": str(Path(dataset).resolve()),
             "options": opts.to_json(), "sampler": sampler.summary(), "fps": data.fps,
             "frames": [opts.start, stop], "lengths": model.lengths.tolist(), "scale": scale,
@@ -222,12 +248,22 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
             if int(st["frame"]) != rows[-1]["frame"]:
                 raise FormatError(state_path, f"particle state is of frame {int(st['frame'])}, the last "
                                   f"finished frame is {rows[-1]['frame']}; cannot resume")
-            tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
-                            torch.from_numpy(st["last"]))
             if env is not None:
                 env.resume(rows[-1]["frame"])
+            previous = None
+            if predictor is not None:
+                _restore_predictor(out, rows[-1]["frame"], predictor, str(st["predictor"]), opts.learn)
+                previous = data.foreground(rows[-1]["frame"])      # for the no-motion test
+                if env is not None:
+                    previous = env.layers(rows[-1]["frame"], previous,
+                                          None if opts.ignore_blocking else data.blocking())[0]
+            tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
+                            torch.from_numpy(st["last"]), previous,
+                            [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows])
     out.mkdir(parents=True, exist_ok=True)
     _atomic_json(out / "track.json", meta)
+    if predictor is not None and opts.learn:
+        predictor.log = open(out / "graph_log.jsonl", "a" if rows else "w")
     resumed_from = len(rows)
     first = opts.start + len(rows)
     with open(frames_path, "w") as f:
@@ -257,16 +293,25 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
         except KeyboardInterrupt:
             bar.close()
             print(f"interrupted after frame {opts.start + len(rows) - 1}; {len(rows)} frames kept in {out}; "
-                  + ("the motion graph so far is in motion_graph.npz" if predictor is not None and opts.learn
-                     else "" if predictor is not None else "run again with --resume to continue"))
+                  "run again with --resume to continue"
+                  + ("; the motion graph so far is in motion_graph.npz" if predictor is not None and opts.learn
+                     else ""))
             _export(out, rows, model, data, opts, meta, complete=False)
+            _close_log(predictor)          # before the graph so far is saved: that is not logged
             _save_graph(out, predictor, opts)
             raise
         bar.close()
+    _close_log(predictor)
     _save_graph(out, predictor, opts)
     summary = _export(out, rows, model, data, opts, meta, complete=True)
     summary.resumed_from = resumed_from
     return summary
+
+
+def _close_log(predictor) -> None:
+    if predictor is not None and predictor.log is not None:
+        predictor.log.close()
+        predictor.log = None
 
 
 def _save_graph(out: Path, predictor, opts: TrackOptions) -> None:

@@ -21,9 +21,11 @@ from . import layer_kernels
 from .config import MIN_PARTICLES, AnnealStage, BranchStage, SamplerConfig
 from .particles import ParticleSet, gaussian_noise, weighted_covariance
 
-#: ``score(x (N, D) float64, parts or None) -> (N,) float64 errors``; a score function whose
-#: errors are relative to the batch it scores (the colour term, eq 5.4) says so with an
-#: attribute ``batch_relative = True``, and merged branches are then scored again together.
+#: ``score(x (N, D) float64, parts or None) -> (N,) float64 errors``.  A score function whose
+#: errors may be relative to the batch it scores (the colour term, eq 5.4) says so with an
+#: attribute ``batch_relative = True``; it is then also told the parameters the stage
+#: estimates (``score(x, parts, params)``), and merged branches are scored again together
+#: with ``params = ()``, which must give errors that compare across batches.
 ScoreFn = Callable[[torch.Tensor, "tuple[int, ...] | None"], torch.Tensor]
 
 
@@ -107,7 +109,7 @@ class Sampler:
         merged = ParticleSet.concat(outs)
         errors = merged.errors
         if getattr(score, "batch_relative", False):     # errors of separate batches do not compare
-            errors = score(merged.x, self.render_sets(b_est))
+            errors = score(merged.x, self.render_sets(b_est), ())
         return self.weigh(merged.x.numpy(), errors), b_est
 
     def weigh(self, x: np.ndarray, errors: torch.Tensor) -> ParticleSet:
@@ -157,5 +159,7 @@ class Sampler:
             x = np.empty((n, self.space.dim))
             layer_kernels.propagate(cur.x.numpy(), cur.log_w.numpy(), u0, noise.numpy(), cols,
                                     scale.numpy(), elite, self.lower, self.upper, self.wrap_np, x)
-            cur = self.weigh(x, score(torch.from_numpy(x), parts))
+            xs = torch.from_numpy(x)
+            cur = self.weigh(x, score(xs, parts, stage.params) if getattr(score, "batch_relative", False)
+                             else score(xs, parts))
         return cur

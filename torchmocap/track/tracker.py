@@ -104,6 +104,8 @@ class Tracker:
                          "still": Sampler(sampler.scaled(*STILL), space, parents, sigma)}
         self._previous_fg = None
         self.colour = None             # an environment.ColourTerm: the appearance weight (eqs 5.1-5.4)
+        self.proposal = None           # a motion.proposal.NeuralProposal: candidates beside the graph's
+        self.proposal_informs = False  # whether its candidates alone make a frame informed
         self.particles: ParticleSet | None = None
         self.hypotheses: torch.Tensor | None = None
         self.last: torch.Tensor | None = None
@@ -118,12 +120,20 @@ class Tracker:
         self.hypotheses = x0.clone() if len(x0) > 1 else None
         self.last = x0[0].clone()
 
-    def restore(self, particles: ParticleSet, last: torch.Tensor) -> None:
+    def restore(self, particles: ParticleSet, last: torch.Tensor, previous_foreground=None,
+                estimates: list[torch.Tensor] | None = None) -> None:
         """Continue from a saved particle set (see :mod:`.run`); the first-frame search over
-        initial hypotheses is already done."""
+        initial hypotheses is already done.  ``previous_foreground``: the last frame's masks
+        (for the no-motion test of informed tracking); ``estimates``: the ``(D,)`` estimates
+        of the finished frames, which rebuild the neural proposal's snippet history."""
         self.particles = particles
         self.hypotheses = None
         self.last = last.double()
+        if previous_foreground is not None:
+            self._previous_fg = [np.asarray(f, bool) for f in previous_foreground]
+        if self.proposal is not None:
+            for x in estimates or []:
+                self.proposal.observe(x)
 
     def score(self, x: torch.Tensor, obs, parts=None) -> torch.Tensor:
         """``(N,)`` float64 shape errors of reduced poses ``x (N, D)``."""
@@ -151,11 +161,11 @@ class Tracker:
             if colour is not None:
                 colour.prepare(images, blocking)
 
-            def score(x, parts):
+            def score(x, parts, params=None):
                 nonlocal evaluations
                 evaluations += x.shape[0]
                 e = self.score(x, obs, parts)
-                if colour is not None and colour.applies(parts):
+                if colour is not None and colour.applies(parts, params):
                     e = colour.combine(e, colour.errors(x))
                 return e
             score.batch_relative = colour is not None     # errors relative to their batch (eq 5.4)
@@ -178,6 +188,8 @@ class Tracker:
         if self.predictor is not None:
             self.predictor.observe(frame, pose, mode if n_fg else "still", winner)
             self._previous_fg = [np.asarray(f, bool) for f in foreground]
+        if self.proposal is not None:
+            self.proposal.observe(reduced)
         err = int(self.score(reduced[None], obs)[0]) if n_fg else 0
         return FrameResult(frame, pose, reduced, evaluations, time.perf_counter() - t0, err, n_fg, flags,
                            mode if n_fg else "uninformed")
@@ -190,12 +202,15 @@ class Tracker:
             return "still", None
         last_full = self.space.to_full(self.last[None], self.template)[0]
         poses, src = self.predictor.predict(last_full)
-        if len(poses) == 0:
+        extra = self.proposal.propose(self.last) if self.proposal is not None else torch.empty(0, self.space.dim)
+        if len(poses) == 0 and not (self.proposal_informs and len(extra)):
             return "uninformed", None
-        x = torch.cat([self.last[None], self.space.clamp(self.space.from_full(poses))])
+        x = torch.cat([self.last[None], self.space.clamp(self.space.from_full(poses)), extra.double()])
         errors = score(x, None)
         self.particles = self.samplers["informed"].weigh(x.numpy(), errors)
-        return "informed", int(src[int(torch.argmin(errors[1:]))])
+        if len(poses) == 0:
+            return "informed", None
+        return "informed", int(src[int(torch.argmin(errors[1:1 + len(poses)]))])
 
 
 
