@@ -20,6 +20,12 @@ Runs BIHS (initialised from the ground truth of the first frame) per seed on
                                  head (eqs 5.1-5.4, the default --colour-term head)
   kitchen, environment, no colour term        the same with --colour-term off
   kitchen, environment, refined every 25 frames   --appearance-refresh 25
+  two people, person P, blocking layers / environment model   the kitchen with a second person
+                                 (CMU 14_14 from 20 s, another subject, moved by (-0.9, -0.5) m,
+                                 in a red shirt and khaki trousers) who passes close by; each
+                                 person tracked on their own (--person P), the other filtered by
+                                 the appearance model as a dynamic object; then a second round in
+                                 which each excludes the other's first-round track (--exclude)
   kitchen, perfect dynamic-object filter    the control: eqs 5.7-5.9 with the scene's true
                                  dynamic-object pixels in place of I_H (what a flawless appearance
                                  model would give; the rest of the error is the information the
@@ -41,18 +47,32 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import torch
 from _results import complete, write_summary
 
 from torchmocap import api
 from torchmocap.evaluate.plots import plot_errors
 from torchmocap.io.scene import read_scene
-from torchmocap.sim.motion import mocap_motion
+from torchmocap.sim.motion import Motion, mocap_motion
 from torchmocap.sim.objects import default_door, kitchen_counter
 from torchmocap.sim.scene import SceneOptions, write_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT.parent / "shared" / "data" / "cmu" / "13_29.amc"
+SECOND = ROOT.parent / "shared" / "data" / "cmu" / "14_14.amc"
 OUT = Path(__file__).resolve().parent / "results" / "kitchen_scene"
+def _run_dir(label: str, seed: int, duration: float) -> Path:
+    return OUT / "runs" / f"{duration:g}s" / f"{label.replace(', ', '_').replace(' ', '_')}_seed{seed}"
+
+
+TWO = [(f"two people, person {p}, {what}", "two", {"person": p, **opts})
+       for p in (0, 1) for what, opts in (("blocking layers", {}), ("environment model", {"environment": True}))]
+#: a second round: each person excluding the other's first-round track (same seed)
+TWO += [(f"two people, person {p}, environment model, other person excluded", "two",
+         lambda seed, duration, p=p: {"person": p, "environment": True,
+                                      "exclude": (str(_run_dir(f"two people, person {1 - p}, environment model",
+                                                               seed, duration)),)})
+        for p in (0, 1)]
 RUNS = [("unoccluded", "clean", {}),
         ("kitchen, no environment model", "kitchen", {"ignore_blocking": True}),
         ("kitchen, blocking layers", "kitchen", {}),
@@ -69,14 +89,20 @@ def _row(label: str, per_seed: list[dict]) -> dict:
     return row
 
 
-def scene(name: str, kitchen: bool, duration: float) -> Path:
+def scene(name: str, kitchen: bool, duration: float, second: bool = False) -> Path:
     path = OUT / "scenes" / f"{name}_{duration:g}s"
     if not complete(path):
         motion = mocap_motion(SOURCE, 25.0, start=20.0, duration=duration).restricted("tracking")
+        others = ()
+        if second:
+            b = mocap_motion(SECOND, 25.0, start=20.0, duration=duration).restricted("tracking")
+            poses = b.poses.clone()
+            poses[:, :2] += torch.tensor([-0.9, -0.5], dtype=poses.dtype)
+            others = (Motion(poses, b.lengths, b.fps, b.source + " moved by (-0.9, -0.5) m"),)
         opts = SceneOptions(rig="ceiling", cameras=4, colour=True,
                             occluders=(kitchen_counter(),) if kitchen else (),
                             dynamic_objects=(default_door(),) if kitchen else ())
-        write_scene(path, motion, opts, resume=True)
+        write_scene(path, motion, opts, resume=True, others=others)
     return path
 
 
@@ -161,19 +187,21 @@ def main() -> None:
     args = ap.parse_args()
     if not SOURCE.exists():
         sys.exit(f"{SOURCE} not found: this experiment needs the CMU data of ../shared/data/cmu")
-    scenes = {"clean": scene("clean", False, args.duration), "kitchen": scene("kitchen", True, args.duration)}
+    scenes = {"clean": scene("clean", False, args.duration), "kitchen": scene("kitchen", True, args.duration),
+              "two": scene("two_people", True, args.duration, second=True)}
     rows, curves = [], {}
-    for label, which, options in RUNS:
+    for label, which, options in RUNS + TWO:
         per_seed = []
         for seed in range(args.seeds):
-            out = OUT / "runs" / f"{args.duration:g}s" / f"{label.replace(', ', '_').replace(' ', '_')}_seed{seed}"
+            out = _run_dir(label, seed, args.duration)
+            opts = options(seed, args.duration) if callable(options) else options
             if not complete(out, "track.json"):                   # a finished run is reused as it is
-                api.track_dataset(scenes[which], out, preset="bihs", seed=seed, resume=True, **options)
+                api.track_dataset(scenes[which], out, preset="bihs", seed=seed, resume=True, **opts)
             s = json.loads((out / "summary.json").read_text())
             e = np.loadtxt(out / "errors.csv", delimiter=",", skiprows=1)
             if seed == 0:
                 curves[label] = (e[:, 1], e[:, 2])
-            leak = door_leak(out, scenes[which]) if options.get("environment") else None
+            leak = door_leak(out, scenes[which]) if opts.get("environment") else None
             per_seed.append({"seed": seed, "seconds_per_frame": s["seconds_per_frame_median"],
                              "door_pixels_human": leak, **s["joint_errors_mm"]})
         rows.append(_row(label, per_seed))

@@ -124,3 +124,16 @@ def test_kitchen_scene_is_a_tum_layout_sequence(tmp_path, capsys):
     bad = tmp_path / "bad_labels.csv"
     bad.write_text("frame,label\n0,A\n")
     assert main(["scene", str(tmp_path / "k2"), "--frames", "4", "--size", "96x72", "--labels", str(bad)]) == 2
+
+
+def test_scene_with_a_second_person_from_mocap(tmp_path):
+    from conftest import data_file
+
+    from torchmocap.io.scene import read_scene
+    a, b = data_file("cmu", "13_29.amc"), data_file("cmu", "14_14.amc")
+    out = tmp_path / "two"
+    assert main(["scene", str(out), "--source", str(a), "--start", "20", "--duration", "0.4", "--size", "96x72",
+                 "--second-person", str(b), "--second-offset", "1.0,0.5", "--no-sheet"]) == 0
+    s = read_scene(out)
+    assert s.people == 2 and len(s.person(1).poses) == len(s)
+    assert main(["scene", str(tmp_path / "x"), "--second-person", str(b), "--second-offset", "1"]) == 2

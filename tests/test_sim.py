@@ -129,3 +129,31 @@ def test_scene_cli(tmp_path, capsys):
     assert "4 frames" in capsys.readouterr().out
     assert main(["scene", str(tmp_path / "d"), "--size", "80by60"]) == 2
     assert "384x288" in capsys.readouterr().err
+
+
+def test_a_scene_of_two_people(tmp_path):
+    """A second person (another body, placed elsewhere) is drawn into the masks and, in other
+    clothes, into the colour images, with its own ground truth; person indices are checked."""
+    from torchmocap.body import BodyModel
+    model = BodyModel()
+    first = builtin_scene_motion(4)
+    poses = first.poses.clone()
+    poses[:, 0] += 1.0
+    lengths = model.lengths * 0.9
+    second = Motion(poses, lengths, first.fps, "built-in, 1 m to the side")
+    s = read_scene(write_scene(tmp_path / "two", first, SceneOptions(**SMALL, colour=True), others=(second,),
+                               progress=False, sheet=False))
+    one = read_scene(write_scene(tmp_path / "one", first, SceneOptions(**SMALL, colour=True), progress=False,
+                                 sheet=False))
+    assert s.people == 2 and one.people == 1
+    p1 = s.person(1)
+    assert torch.allclose(p1.poses, poses.to(p1.poses.dtype)) and torch.allclose(p1.render_lengths, lengths.to(p1.render_lengths.dtype))
+    assert torch.equal(s.person(0).poses, s.poses)
+    more = sum(int((a & ~b).sum()) for a, b in zip(s.foreground(2), one.foreground(2)))
+    assert more > 50 and all(not (b & ~a).any() for a, b in zip(s.foreground(2), one.foreground(2)))
+    red = [(img[..., 0].astype(int) - img[..., 2] > 80) & f for img, f in zip(s.images(2), s.foreground(2))]
+    assert sum(int(r.sum()) for r in red) > 20                  # the second person's red shirt
+    with pytest.raises(InputError, match="person 2"):
+        s.person(2)
+    with pytest.raises(InputError, match="frames"):
+        write_scene(tmp_path / "bad", first, SceneOptions(**SMALL), others=(builtin_scene_motion(3),), progress=False)

@@ -425,3 +425,28 @@ def test_neural_proposals_inform_frames_and_resume(scene, tmp_path, monkeypatch)
     track(scene, tmp_path / "cut", opts, resume=True, progress=False)
     a, b = (np.load(tmp_path / d / "poses.npz")["poses"] for d in ("full", "cut"))
     assert np.array_equal(a, b)
+
+
+def test_track_either_person_of_a_two_person_scene(model, tmp_path):
+    """--person picks whose ground truth initialises and scores the run; the other person is
+    extra foreground (here: far enough away not to disturb)."""
+    motion = Motion(builtin_motion(model, 8), model.lengths, 25.0, "built-in").restricted("tracking")
+    poses = motion.poses.clone()
+    poses[:, 0] += 1.2
+    sc = write_scene(tmp_path / "s", motion, SceneOptions(size=(160, 120)), sheet=False, progress=False,
+                     others=(Motion(poses, model.lengths, 25.0, "built-in, 1.2 m aside"),))
+    opts = dict(preset="bihs_fast", particles_scale=0.3)
+    r0 = track(sc, tmp_path / "p0", TrackOptions(**opts), progress=False)
+    r1 = track(sc, tmp_path / "p1", TrackOptions(**opts, person=1), progress=False)
+    p1 = np.load(tmp_path / "p1" / "poses.npz")["poses"]
+    assert r0.errors["mean"] < 40 and r1.errors["mean"] < 40
+    assert abs(p1[:, 0].mean() - poses[:, 0].mean().item()) < 0.05        # it tracked the second person
+    with pytest.raises(InputError, match="person 2 does not exist"):
+        track(sc, tmp_path / "p2", TrackOptions(**opts, person=2), progress=False)
+    # person 0 again, the other person's track excluded: their silhouettes leave the foreground
+    r0x = track(sc, tmp_path / "p0x", TrackOptions(**opts, exclude=(str(tmp_path / "p1"),)), progress=False)
+    fg = [[json.loads(x)["foreground"] for x in (tmp_path / d / "frames.jsonl").read_text().splitlines()]
+          for d in ("p0", "p0x")]
+    assert all(b < a for a, b in zip(*fg)) and r0x.errors["mean"] < 40
+    with pytest.raises(InputError, match="not a finished track"):
+        track(sc, tmp_path / "p0y", TrackOptions(**opts, exclude=(str(tmp_path),)), progress=False)

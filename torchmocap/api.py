@@ -227,7 +227,8 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
                jitter: float = 0.0, holes: float = 0.0, blobs: float = 0.0, shadows: bool = False,
                length_error: float = 0.0, scale_error: float = 0.0, occluder: bool = False,
                dynamic_objects: int = 0, door: bool = False, colour: bool = False, kitchen: bool = False,
-               labels: str | Path | None = None, label_fps: float = 120.0, seed: int = 0,
+               labels: str | Path | None = None, label_fps: float = 120.0,
+               second: str | Path | None = None, second_offset: tuple[float, float] = (-0.9, -0.5), seed: int = 0,
                dof_set: str = "full", video: bool = False,
                sheet: bool = True, resume: bool = False, progress: bool = True) -> tuple[Path, int]:
     """Render a synthetic scene folder (see ``torchmocap scene --help``); returns (folder, frames).
@@ -255,8 +256,17 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
         motion = motion.restricted(dof_set)
     streams = None if labels is None else read_track_labels(labels, len(motion.poses), motion.fps,
                                                              label_fps=label_fps, start=start)
+    others = ()
+    if second is not None:
+        from .sim.motion import Motion
+        b = mocap_motion(second, fps, start=start, duration=len(motion.poses) / fps, progress=progress)
+        if dof_set != "full":
+            b = b.restricted(dof_set)
+        poses = b.poses[:len(motion.poses)].clone()
+        poses[:, :2] += torch.tensor(second_offset, dtype=poses.dtype)
+        others = (Motion(poses, b.lengths, b.fps, f"{b.source} moved by {tuple(second_offset)} m"),)
     path = write_scene(out, motion, options, resume=resume, video=video, sheet=sheet, labels=streams,
-                       progress=progress)
+                       others=others, progress=progress)
     return path, len(motion.poses)
 
 

@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import TorchmocapError
+from .errors import InputError, TorchmocapError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -186,6 +186,11 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--labels", type=Path, default=None,
                    help="activity labels of the source (TUM labels.csv or a frame,label file such as the mocap6 "
                    "CMU labels) to write as the scene's TUM-kitchen labels.csv (the scene always has poses.csv)")
+    s.add_argument("--second-person", type=Path, default=None, metavar="SRC",
+                   help="mocap file (.amc/.bvh) of a second person over the same time span, in other clothes "
+                   "and with its own ground truth (track it with `track --person 1`)")
+    s.add_argument("--second-offset", default="-0.9,-0.5", metavar="X,Y",
+                   help="where the second person is moved to, metres (default: %(default)s)")
     s.add_argument("--label-fps", type=float, default=120.0,
                    help="frame rate of a frame,label file (default: %(default)s, the CMU capture rate)")
     s.add_argument("--dof-set", default="full",
@@ -253,6 +258,13 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--proposal-informs", action="store_true",
                    help="with --proposal: its candidates alone make a frame informed (low-variance search around "
                    "the best candidate) when the graph has no match")
+    t.add_argument("--person", type=int, default=0,
+                   help="in a scene of several people: whose ground truth initialises and scores the run "
+                   "(default 0, the first); with --environment the others are filtered as dynamic objects")
+    t.add_argument("--exclude", nargs="+", default=(), metavar="RUN",
+                   help="finished tracks (result folders) of the other people of the scene: their silhouettes "
+                   "are removed from the foreground and blocked, so that one person is not drawn to another; "
+                   "track the people in turn, each excluding the others' latest runs")
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
@@ -344,6 +356,14 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _pair(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"expected X,Y in metres, got {text!r}") from None
+    return x, y
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from . import api
@@ -419,7 +439,8 @@ def main(argv: list[str] | None = None) -> int:
                                      scale_error=args.scale_error, occluder=args.occluder,
                                      dynamic_objects=args.dynamic_objects, door=args.door,
                                      colour=args.colour, kitchen=args.kitchen, labels=args.labels,
-                                     label_fps=args.label_fps, seed=args.seed,
+                                     label_fps=args.label_fps, second=args.second_person,
+                                     second_offset=_pair(args.second_offset), seed=args.seed,
                                      dof_set=args.dof_set, video=args.video, sheet=not args.no_sheet, resume=args.resume)
             print(f"wrote scene {path} ({n} frames)")
         elif args.command == "track":
@@ -432,6 +453,7 @@ def main(argv: list[str] | None = None) -> int:
                                   ignore_blocking=args.no_blocking, environment=args.environment,
                                   appearance_refresh=args.appearance_refresh, colour_term=args.colour_term,
                                   proposal=args.proposal, proposal_informs=args.proposal_informs,
+                                  person=args.person, exclude=tuple(args.exclude),
                                   match_radius=args.match_radius, joint_motion=not args.successor_poses)
             print(f"tracked {s.frames} frames into {s.out}"
                   + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")

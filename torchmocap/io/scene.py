@@ -12,11 +12,14 @@ Layout of a scene folder::
     blocking/<cam>.png        static blocking layer I_B (255 = use the pixel); only with occluders
     dynamic/<cam>/NNNNNN.png  pixels of dynamic non-human objects (ground truth); only with them
     images/<cam>/NNNNNN.png   colour camera images (RGB PNG); only for scenes rendered in colour
+    ground_truth_person<k>.npz  the same for the k-th other person (k = 1, 2, ...) of a scene of
+                              several people ("people" in scene.json)
     poses.csv                 the ground truth in the TUM-kitchen layout (part origins, mm)
     labels.csv                TUM-kitchen activity labels per frame; only if the scene was given some
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +29,7 @@ import numpy as np
 import torch
 
 from ..cameras.camera import Camera
-from ..errors import FormatError
+from ..errors import FormatError, InputError
 from .calibration import read_toml_calibration, write_toml_calibration
 
 FORMAT = "torchmocap-scene"
@@ -127,6 +130,24 @@ class SceneData:
             return None
         return [read_mask(self.root / "blocking" / f"{c.name}.png", c.size) for c in self.cameras]
 
+    @property
+    def people(self) -> int:
+        return int(self.meta.get("people", 1))
+
+    def person(self, k: int) -> "SceneData":
+        """The scene with the ground truth (and tracking body) of person ``k`` (0: the first)."""
+        if k == 0:
+            return self
+        if not 0 < k < self.people:
+            raise InputError(f"{self.root}: person {k} does not exist; the scene has {self.people} "
+                             f"(0..{self.people - 1})")
+        gt = _read_ground_truth(self.root / f"ground_truth_person{k}.npz", len(self))
+        return dataclasses.replace(self, poses=torch.as_tensor(gt["poses"]), joints=torch.as_tensor(gt["joints"]),
+                                   render_lengths=torch.as_tensor(gt["render_lengths"]),
+                                   render_scale=float(gt["render_scale"]),
+                                   tracking_lengths=torch.as_tensor(gt["tracking_lengths"]),
+                                   tracking_scale=float(gt["tracking_scale"]))
+
     def images(self, t: int) -> list[np.ndarray] | None:
         """The C colour images (RGB) of frame t (None if the scene was not rendered in colour)."""
         if not self.meta["options"].get("colour"):
@@ -140,6 +161,20 @@ class SceneData:
             return None
         self._check_frame(t)
         return [read_mask(self.root / "dynamic" / c.name / frame_name(t), c.size) for c in self.cameras]
+
+
+def _read_ground_truth(gt_path: Path, frames: int):
+    try:
+        gt = np.load(gt_path)
+    except FileNotFoundError:
+        raise FormatError(gt_path, "missing ground truth") from None
+    need = ("poses", "joints", "times", "render_lengths", "render_scale", "tracking_lengths", "tracking_scale")
+    for k in need:
+        if k not in gt:
+            raise FormatError(gt_path, f"missing array {k!r}", field=k)
+    if len(gt["poses"]) != frames:
+        raise FormatError(gt_path, f"{len(gt['poses'])} poses for {frames} frames", field="poses")
+    return gt
 
 
 def read_scene(root: str | Path) -> SceneData:
@@ -164,17 +199,7 @@ def read_scene(root: str | Path) -> SceneData:
         raise FormatError(meta_path, "the scene was not written to the end (\"complete\": false); "
                           "run `torchmocap scene` again with --resume to finish it")
     cameras = read_toml_calibration(root / "cameras.toml")
-    gt_path = root / "ground_truth.npz"
-    try:
-        gt = np.load(gt_path)
-    except FileNotFoundError:
-        raise FormatError(gt_path, "missing ground truth") from None
-    need = ("poses", "joints", "times", "render_lengths", "render_scale", "tracking_lengths", "tracking_scale")
-    for k in need:
-        if k not in gt:
-            raise FormatError(gt_path, f"missing array {k!r}", field=k)
-    if len(gt["poses"]) != int(meta["frames"]):
-        raise FormatError(gt_path, f"{len(gt['poses'])} poses for {meta['frames']} frames", field="poses")
+    gt = _read_ground_truth(root / "ground_truth.npz", int(meta["frames"]))
     return SceneData(root, meta, cameras, torch.as_tensor(gt["poses"]), torch.as_tensor(gt["joints"]),
                      gt["times"], torch.as_tensor(gt["render_lengths"]), float(gt["render_scale"]),
                      torch.as_tensor(gt["tracking_lengths"]), float(gt["tracking_scale"]))

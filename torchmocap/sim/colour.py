@@ -3,7 +3,7 @@ environment model (thesis 5.1-5.2).
 
 Per pixel the nearest of the body (its exact ellipsoids, as the masks), the boxes (static
 occluders and dynamic objects) and the room (a tiled floor and a plain wall) gives the colour.
-The body wears clothes (:data:`PART_COLOURS`: skin, a shirt, trousers, shoes; hair on the top
+The body wears clothes (:data:`PALETTES`: skin, a shirt, trousers, shoes; hair on the top
 and back of the head, so the head's appearance tells where it faces) lit by one
 directional light plus ambient light (Lambert shading on the ellipsoid normals), so each part
 spans a range of luminance, as a real person does; a little sensor noise is added.
@@ -16,20 +16,31 @@ from ..cameras.camera import Camera
 from ..render.zbuffer import ray_ellipsoid_depth
 from .objects import Box
 
-SKIN, SHIRT, TROUSERS, SHOES = (214, 164, 130), (40, 90, 170), (62, 60, 72), (30, 26, 24)
-PART_COLOURS = {**{p: SKIN for p in ("KO", "SEH", "OHW", "UHW", "UAL", "UAR", "HAL", "HAR", "FIL", "FIR")},
-                **{p: SHIRT for p in ("ULW", "OLW", "UBW", "OBW", "BRK", "SBL", "SBR", "OAL", "OAR")},
-                **{p: TROUSERS for p in ("BEC", "OSL", "OSR", "USL", "USR")},
-                **{p: SHOES for p in ("FUL", "FUR", "FBL", "FBR")}}
+_SKIN = ("KO", "SEH", "OHW", "UHW", "UAL", "UAR", "HAL", "HAR", "FIL", "FIR")
+_SHIRT = ("ULW", "OLW", "UBW", "OBW", "BRK", "SBL", "SBR", "OAL", "OAR")
+_TROUSERS = ("BEC", "OSL", "OSR", "USL", "USR")
+_SHOES = ("FUL", "FUR", "FBL", "FBR")
+
+
+def _palette(skin, shirt, trousers, shoes) -> dict:
+    return {**{p: skin for p in _SKIN}, **{p: shirt for p in _SHIRT}, **{p: trousers for p in _TROUSERS},
+            **{p: shoes for p in _SHOES}}
+
+
+#: clothes per person of a scene: skin, shirt, trousers, shoes (the first: a blue shirt and dark
+#: trousers; the second: a red shirt and khaki trousers)
+PALETTES = (_palette((214, 164, 130), (40, 90, 170), (62, 60, 72), (30, 26, 24)),
+            _palette((196, 142, 110), (176, 42, 40), (150, 132, 92), (92, 66, 40)))
 HAIR = (58, 40, 28)
 TABLE_RGB, DOOR_RGB = (150, 112, 70), (226, 228, 222)
 WALL_RGB, FLOOR_RGB = (196, 188, 172), ((168, 168, 160), (120, 122, 118))
 _LIGHT = np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81])
 
 
-def ellipsoid_colours(part_names: tuple[str, ...], parts: np.ndarray) -> np.ndarray:
-    """``(E, 3)`` float RGB of the ellipsoids with body-part indices ``parts (E,)``."""
-    return np.array([PART_COLOURS[part_names[p]] for p in parts], float)
+def ellipsoid_colours(part_names: tuple[str, ...], parts: np.ndarray, person: int = 0) -> np.ndarray:
+    """``(E, 3)`` float RGB of the ellipsoids with body-part indices ``parts (E,)`` in the clothes
+    of ``PALETTES[person]``."""
+    return np.array([PALETTES[person % len(PALETTES)][part_names[p]] for p in parts], float)
 
 
 def has_hair(part_names: tuple[str, ...], parts: np.ndarray) -> np.ndarray:

@@ -132,14 +132,18 @@ def _hide_behind(layer: np.ndarray, region: np.ndarray, box: Box, cam: Camera, d
 
 def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOptions(), *,
                 resume: bool = False, video: bool = False, sheet: bool = True,
-                labels: dict[str, list[str]] | None = None, progress: bool = True) -> Path:
+                labels: dict[str, list[str]] | None = None, others: tuple[Motion, ...] = (),
+                progress: bool = True) -> Path:
     """Render ``motion`` as a scene folder (layout in :mod:`torchmocap.io.scene`).
 
     Frames are written as they are rendered; ``resume=True`` keeps the frames an interrupted
     run already wrote (same motion and options).  ``video`` also writes one mask video per
     camera; ``sheet`` a contact-sheet PNG.  The ground truth is also written as a TUM-kitchen
     ``poses.csv``, and ``labels`` (per stream, one label per frame) as its ``labels.csv``, so
-    the folder is a sequence of the TUM-kitchen layout too.  Returns the folder.
+    the folder is a sequence of the TUM-kitchen layout too.  ``others``: more people (motions
+    of the same length and rate, already placed in the room), each in its own clothes in the
+    colour images and with its own ground truth (``ground_truth_person<k>.npz``, k = 1, 2, ...;
+    :meth:`torchmocap.io.scene.SceneData.person`).  Returns the folder.
     """
     from tqdm.auto import tqdm
 
@@ -150,11 +154,17 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
     kin = model(motion.poses)
     T = len(motion.poses)
     track_lengths, track_scale = tracking_body(model.lengths, options)
+    for o in others:
+        if len(o.poses) != T or o.fps != motion.fps:
+            raise InputError(f"every person needs {T} frames at {motion.fps} fps; {o.source} has "
+                             f"{len(o.poses)} at {o.fps}")
     meta = {"fps": motion.fps, "frames": T, "source": motion.source,
-            "camera_names": [c.name for c in cams], "options": options.to_json(), "complete": False}
+            "camera_names": [c.name for c in cams], "options": options.to_json(), "complete": False,
+            "people": 1 + len(others), "other_sources": [o.source for o in others]}
     if resume and (out / "scene.json").exists():
         old = json.loads((out / "scene.json").read_text())
-        if old.get("options") != meta["options"] or old.get("frames") != T or old.get("source") != motion.source:
+        if (old.get("options") != meta["options"] or old.get("frames") != T or old.get("source") != motion.source
+                or old.get("other_sources", []) != meta["other_sources"]):
             raise InputError(f"{out}: --resume needs the same motion and options as the interrupted run")
     elif out.exists() and any(out.iterdir()):
         if not (out / "scene.json").exists():
@@ -164,12 +174,20 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
                        render_lengths=model.lengths, render_scale=1.0,
                        tracking_lengths=track_lengths, tracking_scale=track_scale)
     write_kitchen_poses(out / "poses.csv", model.tables.part_names, kin.translations.numpy(), motion.fps)
+    bodies = [(model, ell, kin)]
+    for k, o in enumerate(others, start=1):
+        m_k = BodyModel(lengths=o.lengths)
+        bodies.append((m_k, OuterShape(m_k.tables).primitives(m_k.lengths), m_k(o.poses)))
+        lengths_k, scale_k = tracking_body(m_k.lengths, dataclasses.replace(options, seed=options.seed + k))
+        np.savez_compressed(out / f"ground_truth_person{k}.npz", poses=o.poses.numpy(), joints=bodies[-1][2].joints.numpy(),
+                            times=np.arange(T) / motion.fps, render_lengths=m_k.lengths.numpy(), render_scale=1.0,
+                            tracking_lengths=lengths_k.numpy(), tracking_scale=scale_k)
     if labels is not None:
         for stream, lab in labels.items():
             if len(lab) != T:
                 raise InputError(f"label stream {stream!r} has {len(lab)} labels for {T} frames")
         write_kitchen_labels(out / "labels.csv", np.arange(T), {k: list(v) for k, v in labels.items()})
-    renderer = SilhouetteRenderer(cams, ell)
+    renderers = [SilhouetteRenderer(cams, b[1]) for b in bodies]
     box_regions = [[box.region(c) for c in cams] for box in options.occluders]   # static
     if options.occluders:
         for ci, c in enumerate(cams):
@@ -181,8 +199,9 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
         (d / c.name / frame_name(t)).exists() for c in cams for d in written))]
     if options.colour:
         rooms = [room_image(c) for c in cams]
-        colours = ellipsoid_colours(model.tables.part_names, ell.parts.numpy())
-        hair = has_hair(model.tables.part_names, ell.parts.numpy())
+        colours = np.concatenate([ellipsoid_colours(m.tables.part_names, e.parts.numpy(), k)
+                                  for k, (m, e, _) in enumerate(bodies)])
+        hair = np.concatenate([has_hair(m.tables.part_names, e.parts.numpy()) for m, e, _ in bodies])
     n_static = len(options.occluders)
     plates = [surfaces(c, None, None, None, list(options.occluders) + [o.at(0.0) for o in options.dynamic_objects])[0]
               for c in cams]   # the background plate: the dynamic objects as they stand at frame 0
@@ -190,9 +209,9 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
     bar = tqdm(total=len(todo), desc="rendering scene", unit="frame", disable=not progress)
     for s in range(0, len(todo), chunk):
         ts = todo[s:s + chunk]
-        sub = kin[ts]
-        masks = renderer.render(sub).numpy()
-        centres, axes = posed_ellipsoids(sub, ell)
+        masks = np.any([r.render(b[2][ts]).numpy() for r, b in zip(renderers, bodies)], axis=0)
+        posed = [posed_ellipsoids(b[2][ts], b[1]) for b in bodies]      # every person's ellipsoids
+        centres, axes = torch.cat([c for c, _ in posed], 1), torch.cat([a for _, a in posed], 1)
         for k, t in enumerate(ts):
             rng = np.random.default_rng([options.seed, 2, t])
             for ci, cam in enumerate(cams):

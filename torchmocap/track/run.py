@@ -66,7 +66,10 @@ class TrackOptions:
     (the thesis's recommendation), the whole ``"body"``, or ``"off"``.  proposal: a next-pose
     checkpoint whose predictions join the graph's as candidates of informed frames
     (:mod:`torchmocap.motion.proposal`); proposal_informs: its candidates alone make a frame
-    informed (without a graph: every moving frame).
+    informed (without a graph: every moving frame).  person: in a scene of several people, whose
+    ground truth initialises and scores the run (the others are, to this run, dynamic objects);
+    exclude: finished tracks of the other people, whose silhouettes are removed and blocked
+    (:class:`.environment.OtherPeople`).
     """
 
     preset: str = "bihs"
@@ -95,9 +98,11 @@ class TrackOptions:
     colour_term: str = "head"
     proposal: str | None = None
     proposal_informs: bool = False
+    person: int = 0
+    exclude: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
-        return dict(self.__dict__)
+        return json.loads(json.dumps(self.__dict__))          # tuples as lists, as read back
 
 
 @dataclass
@@ -194,6 +199,10 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
           resume: bool = False, progress: bool = True) -> TrackSummary:
     """Track a dataset (scene or mask folder) into the result folder ``out``."""
     data = open_dataset(dataset, opts.fps)
+    if opts.person:
+        if not isinstance(data, SceneData):
+            raise InputError("--person needs a synthetic scene (other datasets hold no ground truth per person)")
+        data = data.person(opts.person)
     out = Path(out)
     model, scale = _body(opts, data)
     space = PoseSpace(model.tables, load_dof_set(model.tables, opts.dof_set))
@@ -225,6 +234,16 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
         tracker.proposal = NeuralProposal(opts.proposal, model, space, template)
         tracker.proposal_informs = opts.proposal_informs
     tracker.start(x0)
+    others = None
+    if opts.exclude:
+        from .environment import OtherPeople
+        others = OtherPeople(opts.exclude, data.cameras)
+    blocking = None if opts.ignore_blocking else data.blocking()
+
+    def layers(t: int):
+        """Frame t's foreground and blocking layers without the other people."""
+        fg, blk = data.foreground(t), blocking
+        return others.remove(t, fg, blk) if others is not None else (fg, blk)
     env = None
     if opts.environment:
         from .environment import EnvironmentFilter
@@ -253,10 +272,9 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
             previous = None
             if predictor is not None:
                 _restore_predictor(out, rows[-1]["frame"], predictor, str(st["predictor"]), opts.learn)
-                previous = data.foreground(rows[-1]["frame"])      # for the no-motion test
+                previous, blk = layers(rows[-1]["frame"])      # for the no-motion test
                 if env is not None:
-                    previous = env.layers(rows[-1]["frame"], previous,
-                                          None if opts.ignore_blocking else data.blocking())[0]
+                    previous = env.layers(rows[-1]["frame"], previous, blk)[0]
             tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
                             torch.from_numpy(st["last"]), previous,
                             [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows])
@@ -269,12 +287,11 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
     with open(frames_path, "w") as f:
         f.write("".join(json.dumps(r) + "\n" for r in rows))    # drops a torn last line
         f.flush()
-        blocking = None if opts.ignore_blocking else data.blocking()
         bar = tqdm(range(first, stop), desc="tracking", unit="frame", disable=not progress,
                    initial=len(rows), total=stop - opts.start)
         try:
             for t in bar:
-                fg, blk, images = data.foreground(t), blocking, None
+                (fg, blk), images = layers(t), None
                 if env is not None:
                     if env.learned_at is None and opts.init != "default":   # learn from the initial pose
                         env.learn(t, template, fg, blk)
