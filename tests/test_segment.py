@@ -96,6 +96,10 @@ def test_segment_job_writes_a_trackable_mask_folder_and_caches(tmp_path, backgro
     fa, fb = data.foreground(3)
     person = cv2.resize(_scene(3, rng, background)[1].astype(np.uint8), (80, 60), interpolation=cv2.INTER_NEAREST) > 0
     assert _iou(fa, person) > 0.8 and np.array_equal(fa, fb)
+    # the colour frames the masks were made from, for `track --environment`
+    ia, ib = data.images(3)
+    want = cv2.resize(frames[23], (80, 60), interpolation=cv2.INTER_AREA)[..., ::-1]
+    assert ia.shape == (60, 80, 3) and np.abs(ia.astype(int) - want).max() <= 1 and np.array_equal(ia, ib)
     # cached: a deleted mask is recomputed, the others are kept as they are
     keep = (out / "masks" / "a" / "000001.png").stat().st_mtime_ns
     (out / "masks" / "a" / "000005.png").unlink()

@@ -4,6 +4,8 @@ foreground masks, in the scene layout minus ``scene.json`` and ``ground_truth.np
     cameras.toml              calibration (aniposelib / Pose2Sim TOML); camera names = folders
     masks/<cam>/NNNNNN.png    foreground masks, frames numbered from 0
     blocking/<cam>.png        optional static blocking layers I_B (255 = use the pixel)
+    images/<cam>/NNNNNN.png   optional colour frames (``segment`` writes them), for the
+                              appearance model of ``track --environment``
 
 :func:`open_dataset` opens either this or a synthetic scene (:mod:`.scene`) and checks that
 cameras and masks agree before any tracking starts.
@@ -18,7 +20,7 @@ import numpy as np
 from ..cameras.camera import Camera
 from ..errors import FormatError, InputError
 from .calibration import read_toml_calibration
-from .scene import SceneData, frame_name, read_mask, read_scene
+from .scene import SceneData, frame_name, read_image, read_mask, read_scene
 
 
 @dataclass
@@ -38,6 +40,14 @@ class MaskDataset:
         if not 0 <= t < self.frames:
             raise IndexError(f"{self.root}: frame {t} outside 0..{self.frames - 1}")
         return [read_mask(self.root / "masks" / c.name / frame_name(t), c.size) for c in self.cameras]
+
+    def images(self, t: int) -> list[np.ndarray] | None:
+        """The colour frames (RGB) of frame t, or None if the folder has no images/."""
+        if not (self.root / "images").is_dir():
+            return None
+        if not 0 <= t < self.frames:
+            raise IndexError(f"{self.root}: frame {t} outside 0..{self.frames - 1}")
+        return [read_image(self.root / "images" / c.name / frame_name(t), c.size) for c in self.cameras]
 
     def blocking(self) -> list[np.ndarray] | None:
         if not self.has_blocking:

@@ -3,6 +3,8 @@
 
     OUT/cameras.toml             the calibration, scaled to the segmented resolution
     OUT/masks/<cam>/NNNNNN.png   foreground masks
+    OUT/images/<cam>/NNNNNN.png  the (undistorted, scaled) colour frames, for the appearance
+                                 model of ``track --environment``
     OUT/segment.json             the settings; a re-run with the same settings keeps every mask
                                  already written (masks are cached), other settings are refused
 
@@ -85,8 +87,9 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
     pinhole = [replace(c, dist=np.zeros(5)) for c in scaled]
     write_toml_calibration(out / "cameras.toml", pinhole)
     for i, (cam, src) in enumerate(zip(scaled, sources)):
-        folder = out / "masks" / cam.name
-        todo = [t for t in range(opts.start, stop) if not (folder / frame_name(t - opts.start)).exists()]
+        folder, frames = out / "masks" / cam.name, out / "images" / cam.name
+        todo = [t for t in range(opts.start, stop) if not ((folder / frame_name(t - opts.start)).exists()
+                                                           and (frames / frame_name(t - opts.start)).exists())]
         if not todo:
             continue
         learn_src = src if background is None else open_sources([background[i]], None, opts.scale)[0]
@@ -96,17 +99,20 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
                                              unit="frame", disable=not progress))
         bar = tqdm(range(todo[0], stop), desc=f"segment {cam.name}", unit="frame", disable=not progress)
         for t, img in zip(bar, src.read(todo[0], stop)):
-            name = folder / frame_name(t - opts.start)
-            if not name.exists():
-                mask = clean_mask(model.apply(undistort(img)), opts.open_px, opts.close_px, opts.min_area)
-                _write_atomic(name, mask)
+            name, frame = folder / frame_name(t - opts.start), frames / frame_name(t - opts.start)
+            if name.exists() and frame.exists():
+                continue
+            img = undistort(img)
+            _write_atomic(name, clean_mask(model.apply(img), opts.open_px, opts.close_px, opts.min_area) * 255)
+            _write_atomic(frame, img)
     return {"out": str(out), "frames": stop - opts.start, "cameras": [c.name for c in scaled],
             "size": [list(c.size) for c in scaled]}
 
 
-def _write_atomic(path: Path, mask: np.ndarray) -> None:
-    """A mask PNG written whole or not at all (a crash must not leave a truncated cached mask)."""
-    ok, png = cv2.imencode(".png", mask.astype(np.uint8) * 255)
+def _write_atomic(path: Path, image: np.ndarray) -> None:
+    """A PNG (uint8 mask or BGR frame) written whole or not at all (a crash must not leave a
+    truncated cached file)."""
+    ok, png = cv2.imencode(".png", image.astype(np.uint8))
     if not ok:
         raise OSError(f"could not encode {path}")
     path.parent.mkdir(parents=True, exist_ok=True)
