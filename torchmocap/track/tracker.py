@@ -174,7 +174,8 @@ class Tracker:
                 # one sampler step from each hypothesis; keep the set whose best pose fits best
                 sets = [self.sampler.step(ParticleSet.uniform(h[None].clone()), score, gen)
                         for h in self.hypotheses]
-                fits = [float(self.score(self.sampler.estimate(p)[None], obs)[0]) for p in sets]
+                fits = [float(self.score(self.sampler.estimate(p)[None], obs)[0]) for p in sets]   # by shape
+                evaluations += len(sets)
                 self.particles = sets[int(np.argmin(fits))]
                 self.hypotheses = None
             elif self.predictor is not None:
