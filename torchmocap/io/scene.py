@@ -87,8 +87,13 @@ def write_scene_meta(root: Path, meta: dict) -> None:
     tmp.replace(root / "scene.json")
 
 
-def write_ground_truth(root: Path, **arrays) -> None:
-    np.savez_compressed(root / "ground_truth.npz",
+def ground_truth_name(person: int = 0) -> str:
+    """The ground-truth file of person ``person`` of a scene (0: the first)."""
+    return "ground_truth.npz" if person == 0 else f"ground_truth_person{person}.npz"
+
+
+def write_ground_truth(root: Path, person: int = 0, **arrays) -> None:
+    np.savez_compressed(root / ground_truth_name(person),
                         **{k: (v.detach().cpu().numpy() if isinstance(v, torch.Tensor) else np.asarray(v))
                            for k, v in arrays.items()})
 
@@ -141,7 +146,7 @@ class SceneData:
         if not 0 < k < self.people:
             raise InputError(f"{self.root}: person {k} does not exist; the scene has {self.people} "
                              f"(0..{self.people - 1})")
-        gt = _read_ground_truth(self.root / f"ground_truth_person{k}.npz", len(self))
+        gt = _read_ground_truth(self.root / ground_truth_name(k), len(self))
         return dataclasses.replace(self, poses=torch.as_tensor(gt["poses"]), joints=torch.as_tensor(gt["joints"]),
                                    render_lengths=torch.as_tensor(gt["render_lengths"]),
                                    render_scale=float(gt["render_scale"]),
@@ -199,7 +204,7 @@ def read_scene(root: str | Path) -> SceneData:
         raise FormatError(meta_path, "the scene was not written to the end (\"complete\": false); "
                           "run `torchmocap scene` again with --resume to finish it")
     cameras = read_toml_calibration(root / "cameras.toml")
-    gt = _read_ground_truth(root / "ground_truth.npz", int(meta["frames"]))
+    gt = _read_ground_truth(root / ground_truth_name(), int(meta["frames"]))
     return SceneData(root, meta, cameras, torch.as_tensor(gt["poses"]), torch.as_tensor(gt["joints"]),
                      gt["times"], torch.as_tensor(gt["render_lengths"]), float(gt["render_scale"]),
                      torch.as_tensor(gt["tracking_lengths"]), float(gt["tracking_scale"]))

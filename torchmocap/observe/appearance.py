@@ -41,7 +41,7 @@ from ..cameras.camera import Camera
 from ..errors import FormatError, InputError
 from ..render.colour import SurfaceColours
 from ..render.zbuffer import render_triangles
-from .colour import BINS, all_colour_bits, hls_bins, interval_bits, lookup, similar_lut, voxel_index
+from .colour import BINS, all_colour_bits, hls_bins, interval_bits, lookup, similar_lut
 
 _TWO_PI = 2 * np.pi
 
@@ -87,11 +87,14 @@ class AppearanceModel:
         mesh = self._mesh(torch.zeros(model.full_dim, dtype=torch.float64))
         self.faces = np.asarray(mesh.faces, np.int64)
         self.face_parts = np.asarray(mesh.metadata["face_parts"])
-        self.face_ellipsoid = np.asarray(mesh.metadata["face_ellipsoid"])
         self.sums = np.zeros((len(self.faces), 7))   # n, sum cos h, sum sin h, sum l, l^2, s, s^2
         self.version = 0                             # counts changes of the samples
         self._lut: np.ndarray | None = None
         self._colour_table: np.ndarray | None = None
+
+    def _changed(self) -> None:
+        self.version += 1
+        self._lut = None
 
     # -- learning ---------------------------------------------------------------------------
     def _mesh(self, pose: torch.Tensor):
@@ -136,8 +139,7 @@ class AppearanceModel:
             cols = np.c_[np.ones(len(tri)), np.cos(ang), np.sin(ang), hls[:, 1], hls[:, 1] ** 2,
                          hls[:, 2], hls[:, 2] ** 2]
             np.add.at(self.sums, tri, cols)
-            self._lut = None
-            self.version += 1
+            self._changed()
             return int(ok.sum())
         return 0
 
@@ -211,9 +213,10 @@ class AppearanceModel:
 
     def human_mask(self, image: np.ndarray) -> np.ndarray:
         """I_H: ``(H, W)`` bool, pixels of the RGB image whose colour resembles the body's."""
-        if self.observed == 0:
+        lut = self.lut()
+        if not lut.any():                  # no triangle counts (a counting one matches its own colour)
             raise InputError("the appearance model has no samples yet; observe a frame with a known pose first")
-        return lookup(self.lut(), np.asarray(image, np.uint8))
+        return lookup(lut, np.asarray(image, np.uint8))
 
     def surface_colours(self, ellipsoids) -> SurfaceColours:
         """The distributions of the given ellipsoids' triangles as latitude-longitude tables, for
@@ -227,7 +230,7 @@ class AppearanceModel:
         """``(H, W, 3)`` uint32 dilated colour masks C_I of an RGB image (by table look-up)."""
         if self._colour_table is None:
             self._colour_table = all_colour_bits(self.settings.luminance)
-        return self._colour_table[voxel_index(hls_bins(np.asarray(image, np.uint8)))]
+        return lookup(self._colour_table, np.asarray(image, np.uint8))
 
     # -- files ------------------------------------------------------------------------------
     def save(self, path: str | Path, frame: int = -1) -> Path:
@@ -256,6 +259,5 @@ class AppearanceModel:
             raise FormatError(path, f"the model has {len(sums)} triangles, this body mesh {len(self.sums)} "
                               "(another mesh subdivision?)", field="sums")
         self.sums = sums.astype(float)
-        self._lut = None
-        self.version += 1
+        self._changed()
         return frame

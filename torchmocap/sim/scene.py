@@ -179,9 +179,9 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
         m_k = BodyModel(lengths=o.lengths)
         bodies.append((m_k, OuterShape(m_k.tables).primitives(m_k.lengths), m_k(o.poses)))
         lengths_k, scale_k = tracking_body(m_k.lengths, dataclasses.replace(options, seed=options.seed + k))
-        np.savez_compressed(out / f"ground_truth_person{k}.npz", poses=o.poses.numpy(), joints=bodies[-1][2].joints.numpy(),
-                            times=np.arange(T) / motion.fps, render_lengths=m_k.lengths.numpy(), render_scale=1.0,
-                            tracking_lengths=lengths_k.numpy(), tracking_scale=scale_k)
+        write_ground_truth(out, k, poses=o.poses, joints=bodies[-1][2].joints, times=np.arange(T) / motion.fps,
+                           render_lengths=m_k.lengths, render_scale=1.0, tracking_lengths=lengths_k,
+                           tracking_scale=scale_k)
     if labels is not None:
         for stream, lab in labels.items():
             if len(lab) != T:

@@ -56,20 +56,20 @@ class EnvironmentFilter:
         raise InputError(f"{self.path}: no saved appearance model of frame <= {last_frame}; "
                          "cannot resume this run with the environment model, start it again")
 
-    def layers(self, t: int, foreground, blocking) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """``(I'_F, I''_B)`` of frame t (the model must have learned)."""
-        human = [self.model.human_mask(im) for im in self.data.images(t)]
-        return environment_layers(foreground, human, blocking)
+    def layers(self, images, foreground, blocking) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """``(I'_F, I''_B)`` of a frame from its RGB ``images`` (the model must have learned)."""
+        return environment_layers(foreground, [self.model.human_mask(im) for im in images], blocking)
 
-    def learn(self, t: int, pose: torch.Tensor, foreground, blocking) -> None:
-        """Learn from frame t with pose ``(87,)`` if it is the first frame or a refresh frame;
-        ``foreground``/``blocking``: the frame's (filtered) layers, restricting the samples."""
+    def learn(self, t: int, pose: torch.Tensor, images, foreground, blocking) -> None:
+        """Learn from frame t (RGB ``images``) with pose ``(87,)`` if it is the first frame or a
+        refresh frame; ``foreground``/``blocking``: the frame's (filtered) layers, restricting
+        the samples."""
         due = self.learned_at is None or (self.refresh and t - self.learned_at >= self.refresh)
         if not due:
             return
-        use = [np.asarray(f, bool) & (True if blocking is None else np.asarray(b, bool))
-               for f, b in zip(foreground, blocking if blocking is not None else foreground)]
-        self.model.observe(pose, self.data.images(t), self.data.cameras, use, refine=self.learned_at is not None)
+        use = foreground if blocking is None else [np.asarray(f, bool) & np.asarray(b, bool)
+                                                   for f, b in zip(foreground, blocking)]
+        self.model.observe(pose, images, self.data.cameras, use, refine=self.learned_at is not None)
         if self.model.observed == 0:
             raise InputError(f"frame {t}: the appearance model learned nothing (is the body inside "
                              "the foreground of the colour images?)")
@@ -153,8 +153,9 @@ class ColourTerm:
 class OtherPeople:
     """Other people of the scene, from their finished tracks, as dynamic objects of this run
     (thesis 5.3.4): their projected silhouettes, widened by ``margin`` pixels, leave the
-    foreground and are blocked, after eqs 5.7-5.9, so that a second person's skin -- which
-    the appearance model may well call human -- neither attracts nor penalises this person.
+    foreground and are blocked before eqs 5.7-5.9 (so eq 5.9 cannot unblock them), so that a
+    second person's skin -- which the appearance model may well call human -- neither
+    attracts nor penalises this person.
 
     Args:
         runs: result folders of ``track`` (``poses.npz``, ``track.json``) of the other people;
@@ -203,6 +204,6 @@ class OtherPeople:
         """``(foreground, blocking)`` of frame t without the other people (blocked there)."""
         other = self.silhouettes(t)
         fg = [np.asarray(f, bool) & ~o for f, o in zip(foreground, other)]
-        blk = [(np.ones_like(o) if blocking is None else np.asarray(b, bool)) & ~o
-               for b, o in zip(blocking if blocking is not None else other, other)]
-        return fg, blk
+        if blocking is None:
+            return fg, [~o for o in other]
+        return fg, [np.asarray(b, bool) & ~o for b, o in zip(blocking, other)]

@@ -274,7 +274,7 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
                 _restore_predictor(out, rows[-1]["frame"], predictor, str(st["predictor"]), opts.learn)
                 previous, blk = layers(rows[-1]["frame"])      # for the no-motion test
                 if env is not None:
-                    previous = env.layers(rows[-1]["frame"], previous, blk)[0]
+                    previous = env.layers(data.images(rows[-1]["frame"]), previous, blk)[0]
             tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
                             torch.from_numpy(st["last"]), previous,
                             [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows])
@@ -291,16 +291,18 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
                    initial=len(rows), total=stop - opts.start)
         try:
             for t in bar:
-                (fg, blk), images = layers(t), None
+                fg, blk = layers(t)
+                images = colour = None
                 if env is not None:
+                    images = data.images(t)                                 # read once per frame
                     if env.learned_at is None and opts.init != "default":   # learn from the initial pose
-                        env.learn(t, template, fg, blk)
+                        env.learn(t, template, images, fg, blk)
                     if env.learned_at is not None:
-                        fg, blk = env.layers(t, fg, blk)
-                        images = data.images(t)
-                r = tracker.track(t, fg, blk, refine if t == opts.start else 1, images=images)
+                        fg, blk = env.layers(images, fg, blk)
+                        colour = images
+                r = tracker.track(t, fg, blk, refine if t == opts.start else 1, images=colour)
                 if env is not None:
-                    env.learn(t, r.pose, fg, blk)
+                    env.learn(t, r.pose, images, fg, blk)
                 row = _row(r)
                 f.write(json.dumps(row) + "\n")
                 f.flush()
