@@ -11,7 +11,7 @@ import pytest
 
 from torchmocap.cameras.camera import Camera
 from torchmocap.errors import InputError
-from torchmocap.io.calibration import write_toml_calibration
+from torchmocap.io.calibration import load_cameras, write_toml_calibration
 from torchmocap.io.masks import open_dataset
 from torchmocap.io.video import FrameSource
 from torchmocap.segment.background import CodebookBackground, MOG2Background, clean_mask
@@ -121,6 +121,18 @@ def test_bad_segmentation_input(tmp_path, background):
         segment([tmp_path / "a"], tmp_path / "c.toml", tmp_path / "o", progress=False)
     with pytest.raises(InputError, match="has 1 cameras but 2 inputs"):
         segment([tmp_path / "a", tmp_path / "a"], tmp_path / "c.toml", tmp_path / "o", progress=False)
+    # frames 1 px narrower than the calibration: only --cropped-frames accepts them (cropped at the
+    # right edge: same intrinsics, the decoded size); frames larger than it never
+    with pytest.raises(InputError, match="cropped-frames"):
+        segment([tmp_path / "a"], tmp_path / "c.toml", tmp_path / "o", progress=False)
+    segment([tmp_path / "a"], tmp_path / "c.toml", tmp_path / "crop", SegmentOptions(learn_frames=3, cropped=True),
+            progress=False)
+    fixed = load_cameras(tmp_path / "crop" / "cameras.toml")[0]
+    assert fixed.size == (W, H) and np.array_equal(fixed.K, cams[0].K)
+    write_toml_calibration(tmp_path / "big.toml", [Camera("a", np.diag([100.0, 100.0, 1.0]), np.zeros(5), np.eye(3),
+                                                          np.zeros(3), (W - 1, H))])
+    with pytest.raises(InputError, match="calibrated at 159x120.$"):
+        segment([tmp_path / "a"], tmp_path / "big.toml", tmp_path / "o", SegmentOptions(cropped=True), progress=False)
     write_toml_calibration(tmp_path / "ok.toml", [Camera("a", np.diag([100.0, 100.0, 1.0]), np.zeros(5), np.eye(3),
                                                          np.zeros(3), (W, H))])
     _write_camera(tmp_path / "small", [np.zeros((60, 80, 3), np.uint8)] * 3)

@@ -106,6 +106,10 @@ def _parser() -> argparse.ArgumentParser:
     sg.add_argument("--no-shadows", action="store_true", help="keep shadow-like pixels as foreground")
     sg.add_argument("--min-area", type=int, default=50,
                     help="drop foreground components smaller than this many pixels (default: %(default)s)")
+    sg.add_argument("--cropped-frames", action="store_true",
+                    help="accept frames up to 16 px narrower/shorter than the calibration as the calibrated "
+                    "image cropped at its right/bottom edge (H.264 codes 1080 px as 1088 and crops 8; "
+                    "Pose2Sim's demo cam01/cam02 need it); without it a size mismatch is an error")
 
     ov = sub.add_parser("overlay", help="video of a tracked model over the camera footage it came from",
                         description="For a track of a mask folder written by torchmocap segment: reads the "
@@ -417,7 +421,8 @@ def main(argv: list[str] | None = None) -> int:
             s = api.segment_footage(args.videos, args.calibration, args.out, method=args.method,
                                     background=args.background, learn_frames=args.learn_frames,
                                     frames=args.frames, offsets=args.offsets, scale=args.scale,
-                                    shadows=not args.no_shadows, min_area=args.min_area)
+                                    shadows=not args.no_shadows, min_area=args.min_area,
+                                    cropped=args.cropped_frames)
             print(f"wrote {s['frames']} frames of masks for {len(s['cameras'])} cameras to {s['out']} "
                   f"(track it with: torchmocap track {s['out']} OUT --fps <frame rate> --init ...)")
         elif args.command == "overlay":

@@ -23,7 +23,7 @@ from ..io.poses import load_pose_sequence
 from ..io.video import open_sources
 from ..render.overlay import OverlayVideo
 from ..render.silhouette import SilhouetteRenderer
-from .run import undistorter
+from .run import fit_sizes, undistorter
 
 TINT = np.array([40, 40, 230], np.float32)      # BGR red
 
@@ -57,9 +57,9 @@ def footage_overlay(run: str | Path, out: str | Path | None = None, progress: bo
     model = BodyModel(lengths=seq.lengths.double())
     ell = OuterShape(model.tables).primitives(model.lengths, float(meta.get("scale", 1.0)))
     renderer = SilhouetteRenderer(data.cameras, ell)
-    originals = load_cameras(seg["calibration"])
-    undistort = [undistorter(c.scaled(seg["scale"]) if seg["scale"] != 1.0 else c) for c in originals]
     sources = open_sources(seg["videos"], seg["offsets"], seg["scale"])
+    originals = fit_sizes(load_cameras(seg["calibration"]), sources, seg.get("cropped", False))
+    undistort = [undistorter(c.scaled(seg["scale"]) if seg["scale"] != 1.0 else c) for c in originals]
     first = seg["start"] + int(meta["frames"][0])
     n = len(seq.poses)
     readers = [s.read(first, first + n) for s in sources]

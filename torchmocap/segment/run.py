@@ -46,6 +46,35 @@ class SegmentOptions:
     open_px: int = 3
     close_px: int = 7
     min_area: int = 50
+    cropped: bool = False
+
+
+CROP_TOLERANCE = 16         # px: an H.264 frame is coded in 16-px macroblocks and cropped after
+
+
+def fit_sizes(cams: list, sources: list, cropped: bool, what: str = "frames") -> list:
+    """The cameras with each one's size checked against its input's decoded frames.
+
+    A size mismatch is an error, except with ``cropped``: frames up to ``CROP_TOLERANCE`` px
+    narrower or shorter than the calibration are taken as the calibrated image cropped at its
+    right/bottom edge (how H.264 stores a 1080-px side as 1088 px and crops 8), so the camera
+    keeps its intrinsics and takes the decoded size.  Pixel (u, v) then means the same ray in
+    both.  Pose2Sim's demo needs this for cam01/cam02 (1080 px decoded, 1088 px calibrated).
+    """
+    fitted = []
+    for cam, src in zip(cams, sources):
+        (w, h), (cw, ch) = src.native_size, cam.size
+        if (w, h) == (cw, ch):
+            fitted.append(cam)
+            continue
+        small = 0 <= cw - w <= CROP_TOLERANCE and 0 <= ch - h <= CROP_TOLERANCE
+        if cropped and small:
+            fitted.append(replace(cam, size=(w, h)))
+            continue
+        hint = (" If the frames are the calibrated image cropped at its right/bottom edge (H.264 crops "
+                f"up to {CROP_TOLERANCE} px), pass --cropped-frames." if small else "")
+        raise InputError(f"{src.path}: {what} are {w}x{h} but camera {cam.name!r} is calibrated at {cw}x{ch}.{hint}")
+    return fitted
 
 
 def segment(videos: list, calibration: str | Path, out: str | Path, opts: SegmentOptions = SegmentOptions(),
@@ -59,17 +88,11 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
     if len(cams) != len(videos):
         raise InputError(f"{calibration} has {len(cams)} cameras but {len(videos)} inputs were given")
     sources = open_sources(videos, opts.offsets, opts.scale)
-    for cam, src in zip(cams, sources):
-        if tuple(cam.size) != tuple(src.native_size):
-            raise InputError(f"{src.path}: frames are {src.native_size[0]}x{src.native_size[1]} but camera "
-                             f"{cam.name!r} of {calibration} is {cam.size[0]}x{cam.size[1]}")
+    cams = fit_sizes(cams, sources, opts.cropped)
     if background is not None:
         if len(background) != len(videos):
             raise InputError(f"{len(videos)} camera inputs but {len(background)} background inputs")
-        for cam, b in zip(cams, open_sources(background, None, opts.scale)):
-            if tuple(cam.size) != tuple(b.native_size):
-                raise InputError(f"{b.path}: background frames are {b.native_size[0]}x{b.native_size[1]} but "
-                                 f"camera {cam.name!r} is {cam.size[0]}x{cam.size[1]}")
+        fit_sizes(cams, open_sources(background, None, opts.scale), False, "background frames")
     n = min(s.frames for s in sources)
     stop = n if opts.stop is None else min(opts.stop, n)
     if not 0 <= opts.start < stop:
@@ -79,7 +102,7 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
                 **asdict(opts)}
     settings["offsets"] = list(opts.offsets) if opts.offsets else None
     meta = out / "segment.json"
-    if meta.exists() and json.loads(meta.read_text()) != settings:
+    if meta.exists() and {**asdict(SegmentOptions()), **json.loads(meta.read_text())} != settings:
         raise InputError(f"{out} holds masks made with other settings; choose another folder or delete it")
     out.mkdir(parents=True, exist_ok=True)
     meta.write_text(json.dumps(settings, indent=2) + "\n")

@@ -1,0 +1,180 @@
+"""Pose2Sim's real 4-camera demo (issue 5): segment, initialise from Pose2Sim's keypoints, track,
+and compare our joints with Pose2Sim's keypoints.  Neither system is ground truth.
+
+Steps (all cached in benchmarks/results/pose2sim/):
+
+1. ``segment`` the four videos at 1/4 size (270/272 x 480 portrait) with ``--cropped-frames``
+   (cam01/cam02 decode 8 px narrower than their calibration).  The footage has no empty-scene
+   plate, so the codebook learns from the footage's own 100 frames (Kim et al.'s temporal filter
+   drops colours seen for less than half of them).
+2. ``retarget`` Pose2Sim's TRC keypoints onto our body (lengths + per-frame poses).
+3. Synchronisation, measured: the retargeted body's silhouettes overlap the masks best when
+   TRC row j is paired with video frame j - SHIFT; the table lists the overlap for each shift.
+4. Track the masks with BIHS from the retargeted pose of the video frame that TRC row 0
+   belongs to, with the retargeted lengths, to the last frame.
+5. Control: the same tracker on masks rendered from the retargeted poses themselves
+   (synthetic, noise-free).  It shows what the tracker does with these cameras and this body
+   when the masks are right; it is NOT a result on real footage.
+
+Compared joints: hips, knees, ankles, shoulders, elbows and wrists (our OSL/OSR, USL/USR,
+FUL/FUR, OAL/OAR, UAL/UAR, HAL/HAR of configs/retarget/pose2sim.yaml), per joint and frame the
+3-D distance in mm.
+
+Writes benchmarks/results/pose2sim/{summary.md, summary.json, distances.png} and
+track/overlay_footage.mp4 (our model over the footage).
+
+Usage: python benchmarks/pose2sim_eval.py
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from _results import complete, write_summary
+
+from torchmocap import api
+from torchmocap.body import BodyModel
+from torchmocap.body.outer import OuterShape
+from torchmocap.evaluate.metrics import summarise
+from torchmocap.evaluate.plots import plot_errors
+from torchmocap.io.masks import open_dataset
+from torchmocap.io.poses import PoseSequence, load_pose_sequence, save_pose_sequence
+from torchmocap.render.silhouette import SilhouetteRenderer
+from torchmocap.retarget.fit import load_correspondence
+from torchmocap.retarget.sources import load_source
+from torchmocap.segment.overlay import footage_overlay
+
+HERE = Path(__file__).resolve().parent
+DATA = HERE.parent.parent / "shared" / "data" / "pose2sim_demo"
+OUT = HERE / "results" / "pose2sim"
+TRC = DATA / "pose2sim_output" / "S00_P00_T01_BalancingTrial_0-100.trc"
+SCALE, FPS = 0.25, 60.0
+JOINTS = ("LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle",
+          "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist")
+
+
+def joints(poses_file: Path, names: dict) -> np.ndarray:
+    """``(T, 12, 3)`` positions (m) of the compared joints of a native pose file."""
+    seq = load_pose_sequence(poses_file)
+    model = BodyModel(lengths=seq.lengths.double())
+    with torch.no_grad():
+        tr = model(seq.poses.double()).translations.numpy()
+    return np.stack([tr[:, model.tables.part_index(names[j])] for j in JOINTS], 1)
+
+
+def silhouettes(poses_file: Path, cameras) -> np.ndarray:
+    """``(T, C, H_max, W_max)`` bool silhouettes of a pose file's body on ``cameras``."""
+    seq = load_pose_sequence(poses_file)
+    model = BodyModel(lengths=seq.lengths.double())
+    renderer = SilhouetteRenderer(cameras, OuterShape(model.tables).primitives(model.lengths, 1.0))
+    with torch.no_grad():
+        return renderer.render(model(seq.poses.double())).numpy()
+
+
+def best_shift(sil: np.ndarray, data, shifts=range(-3, 4)) -> tuple[int, dict]:
+    """The shift s maximising the IoU of the silhouette of TRC row j with the masks of video
+    frame j - s, summed over the frames all shifts share; returns (s, {s: IoU})."""
+    n = min(len(sil), len(data))
+    masks = [data.foreground(t) for t in range(n)]
+    iou = {}
+    for s in shifts:
+        inter = union = 0
+        for j in range(max(shifts), n + min(shifts)):
+            for c, cam in enumerate(data.cameras):
+                w, h = cam.size
+                a, b = sil[j, c, :h, :w], masks[j - s][c]
+                inter += int((a & b).sum())
+                union += int((a | b).sum())
+        iou[s] = inter / union
+    return max(iou, key=iou.get), iou
+
+
+def write_rendered_masks(sil: np.ndarray, data, first: int, folder: Path) -> Path:
+    """The control's mask folder: row j's silhouette as video frame j + first."""
+    if (folder / "done").exists():
+        return folder
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "cameras.toml").write_bytes((data.root / "cameras.toml").read_bytes())
+    for j in range(len(sil)):
+        t = j + first
+        if not 0 <= t < len(data):
+            continue
+        for c, cam in enumerate(data.cameras):
+            w, h = cam.size
+            (folder / "masks" / cam.name).mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(folder / "masks" / cam.name / f"{t:06d}.png"), sil[j, c, :h, :w].astype(np.uint8) * 255)
+    for t in range(len(data)):              # frames without a TRC row: empty masks
+        for cam in data.cameras:
+            p = folder / "masks" / cam.name / f"{t:06d}.png"
+            if not p.exists():
+                cv2.imwrite(str(p), np.zeros((cam.size[1], cam.size[0]), np.uint8))
+    (folder / "done").write_text("ok\n")
+    return folder
+
+
+def main() -> None:
+    if not TRC.exists():
+        sys.exit(f"{TRC} not found: this benchmark needs ../shared/data/pose2sim_demo")
+    videos = [DATA / "videos" / f"cam0{i}.mp4" for i in range(1, 5)]
+    masks = OUT / "masks"
+    api.segment_footage(videos, DATA / "calibration" / "Calib_scene.toml", masks, learn_frames=100,
+                        scale=SCALE, cropped=True)
+    data = open_dataset(masks, FPS)
+    fit = OUT / "retarget.npz"
+    if not fit.exists():
+        api.retarget_file(TRC, fit, report=OUT / "retarget.txt")
+    src = load_source(TRC)
+    corr = load_correspondence("pose2sim")
+    names = dict(zip(corr.source_joints, corr.model_joints))
+    theirs = np.stack([src.positions[:, src.names.index(j)] for j in JOINTS], 1)       # (rows, 12, 3)
+    sil = silhouettes(fit, data.cameras)
+    shift, ious = best_shift(sil, data)
+    first = -shift                            # the video frame of TRC row 0
+    if first < 0:
+        sys.exit(f"TRC row 0 is video frame {first}: cannot initialise there")
+    seq = load_pose_sequence(fit)
+    init = OUT / "init.npz"
+    save_pose_sequence(init, PoseSequence(seq.poses[:1], seq.lengths, FPS))
+    control = write_rendered_masks(sil, data, first, OUT / "control_masks")
+    rows, curves = [], {}
+    for label, dataset in (("real footage: segment masks", masks),
+                           ("control: masks rendered from the retargeted keypoints", control)):
+        run = OUT / ("track" if dataset == masks else "control_track")
+        if not complete(run, "track.json"):
+            api.track_dataset(dataset, run, frames=f"{first}:{len(data)}", init=str(init), body=str(init),
+                              fps=FPS, preset="bihs", resume=run.exists())
+        ours = joints(run / "poses.npz", names)                   # video frames first..
+        n = min(len(ours), len(theirs))
+        d = np.linalg.norm(ours[:n] - theirs[:n], axis=-1) * 1000.0   # (n, 12) mm
+        e = summarise(d)
+        curves[label.split(":")[0]] = (d.mean(1), d.max(1))
+        rows.append({"run": label, "frames": n, "per_joint_mm": dict(zip(JOINTS, d.mean(0).round(1).tolist())),
+                     **e.as_dict()})
+    retargeted = np.linalg.norm(joints(fit, names) - theirs, axis=-1) * 1000.0
+    plot_errors(OUT / "distances.png", curves, FPS, first,
+                title="our joints vs Pose2Sim's keypoints (neither is ground truth)")
+    footage_overlay(OUT / "track")
+    lines = ["# Pose2Sim demo: our tracking vs Pose2Sim's keypoints (a peer system, not ground truth)", "",
+             f"4 real cameras, 1/4 size ({', '.join(f'{c.size[0]}x{c.size[1]}' for c in data.cameras)}), "
+             f"60 Hz, BIHS; compared joints: {', '.join(JOINTS)}", "",
+             "Synchronisation: IoU of the retargeted body with the masks when TRC row j is video frame j - shift: "
+             + ", ".join(f"{s:+d}: {v:.3f}" for s, v in sorted(ious.items()))
+             + f"; used shift {shift:+d} (TRC row 0 = video frame {first})", "",
+             f"Retargeting residual on the compared joints: {retargeted.mean():.1f} mm "
+             "(how closely our body can follow Pose2Sim's keypoints at all)", "",
+             "| run | frames | mean distance (mm) | mean of per-frame max | frames max <= 100 mm | "
+             + " | ".join(JOINTS) + " |",
+             "|---|---|---|---|---|" + "---|" * len(JOINTS)]
+    for r in rows:
+        lines.append(f"| {r['run']} | {r['frames']} | {r['mean']:.1f} | {r['mean_of_max']:.1f} | "
+                     f"{100 * r['frac_max_le_100']:.1f} % | "
+                     + " | ".join(f"{r['per_joint_mm'][j]:.0f}" for j in JOINTS) + " |")
+    write_summary(OUT, lines, {"shift": shift, "iou_by_shift": ious, "retarget_residual_mm": float(retargeted.mean()),
+                               "runs": rows})
+
+
+if __name__ == "__main__":
+    main()
