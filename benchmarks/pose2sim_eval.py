@@ -6,13 +6,19 @@ Steps (all cached in benchmarks/results/pose2sim/):
 1. ``segment`` the four videos at 1/4 size (270/272 x 480 portrait) with ``--cropped-frames``
    (cam01/cam02 decode 8 px narrower than their calibration).  The footage has no empty-scene
    plate, so the codebook learns from the footage's own 100 frames (Kim et al.'s temporal filter
-   drops colours seen for less than half of them).
+   drops colours seen for less than half of them): once with the default settings, once with a
+   tighter codebook (``--eps 8 --brightness 0.8 1.15 --no-shadows``: skin in front of the beige
+   walls otherwise matches the background; chosen on this footage by the masks' overlap with
+   the body fitted to Pose2Sim's keypoints, so not an independent setting).
 2. ``retarget`` Pose2Sim's TRC keypoints onto our body (lengths + per-frame poses).
 3. Synchronisation, measured: the retargeted body's silhouettes overlap the masks best when
    TRC row j is paired with video frame j - SHIFT; the table lists the overlap for each shift.
-4. Track the masks with BIHS from the retargeted pose of the video frame that TRC row 0
+4. Track each segmentation with BIHS from the retargeted pose of the video frame that TRC row 0
    belongs to, with the retargeted lengths, to the last frame.
-5. Control: the same tracker on masks rendered from the retargeted poses themselves
+5. Segment again with the tight codebook and ``--exclude-track`` of the tight pass's track
+   (the tracked body cut out of the learning frames, which removes the subject's "ghost"), and
+   track that.
+6. Control: the same tracker on masks rendered from the retargeted poses themselves
    (synthetic, noise-free).  It shows what the tracker does with these cameras and this body
    when the masks are right; it is NOT a result on real footage.
 
@@ -21,7 +27,7 @@ FUL/FUR, OAL/OAR, UAL/UAR, HAL/HAR of configs/retarget/pose2sim.yaml), per joint
 3-D distance in mm.
 
 Writes benchmarks/results/pose2sim/{summary.md, summary.json, distances.png} and
-track/overlay_footage.mp4 (our model over the footage).
+track_excluded/overlay_footage.mp4 (our model over the footage).
 
 Usage: python benchmarks/pose2sim_eval.py
 """
@@ -52,6 +58,7 @@ DATA = HERE.parent.parent / "shared" / "data" / "pose2sim_demo"
 OUT = HERE / "results" / "pose2sim"
 TRC = DATA / "pose2sim_output" / "S00_P00_T01_BalancingTrial_0-100.trc"
 SCALE, FPS = 0.25, 60.0
+TIGHT = {"eps": 8.0, "brightness": (0.8, 1.15), "shadows": False}
 JOINTS = ("LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle",
           "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist")
 
@@ -115,13 +122,25 @@ def write_rendered_masks(sil: np.ndarray, data, first: int, folder: Path) -> Pat
     return folder
 
 
+def segmented(name: str, **kw) -> Path:
+    """``OUT/name``: the demo's videos segmented at SCALE from their own 100 frames (cached)."""
+    videos = [DATA / "videos" / f"cam0{i}.mp4" for i in range(1, 5)]
+    api.segment_footage(videos, DATA / "calibration" / "Calib_scene.toml", OUT / name, learn_frames=100,
+                        scale=SCALE, cropped=True, **kw)
+    return OUT / name
+
+
+def tracked(dataset: Path, run: Path, first: int, init: Path, n: int) -> Path:
+    if not complete(run, "track.json"):
+        api.track_dataset(dataset, run, frames=f"{first}:{n}", init=str(init), body=str(init), fps=FPS,
+                          preset="bihs", resume=run.exists())
+    return run
+
+
 def main() -> None:
     if not TRC.exists():
         sys.exit(f"{TRC} not found: this benchmark needs ../shared/data/pose2sim_demo")
-    videos = [DATA / "videos" / f"cam0{i}.mp4" for i in range(1, 5)]
-    masks = OUT / "masks"
-    api.segment_footage(videos, DATA / "calibration" / "Calib_scene.toml", masks, learn_frames=100,
-                        scale=SCALE, cropped=True)
+    masks = segmented("masks")
     data = open_dataset(masks, FPS)
     fit = OUT / "retarget.npz"
     if not fit.exists():
@@ -138,25 +157,29 @@ def main() -> None:
     seq = load_pose_sequence(fit)
     init = OUT / "init.npz"
     save_pose_sequence(init, PoseSequence(seq.poses[:1], seq.lengths, FPS))
+    n = len(data)
+    tight = tracked(segmented("masks_tight", **TIGHT), OUT / "track_tight", first, init, n)
+    excluded = segmented("masks_excluded", exclude_track=str(tight), **TIGHT)
     control = write_rendered_masks(sil, data, first, OUT / "control_masks")
     rows, curves = [], {}
-    for label, dataset in (("real footage: segment masks", masks),
-                           ("control: masks rendered from the retargeted keypoints", control)):
-        run = OUT / ("track" if dataset == masks else "control_track")
-        if not complete(run, "track.json"):
-            api.track_dataset(dataset, run, frames=f"{first}:{len(data)}", init=str(init), body=str(init),
-                              fps=FPS, preset="bihs", resume=run.exists())
+    for label, dataset, run in (
+            ("real footage: default codebook", masks, OUT / "track"),
+            ("real footage: tight codebook", OUT / "masks_tight", tight),
+            ("real footage: tight codebook, tight track's body excluded", excluded, OUT / "track_excluded"),
+            ("control: masks rendered from the retargeted keypoints", control, OUT / "control_track")):
+        tracked(dataset, run, first, init, n)
+        iou = best_shift(sil, open_dataset(dataset, FPS), [shift])[1][shift]
         ours = joints(run / "poses.npz", names)                   # video frames first..
-        n = min(len(ours), len(theirs))
-        d = np.linalg.norm(ours[:n] - theirs[:n], axis=-1) * 1000.0   # (n, 12) mm
+        m = min(len(ours), len(theirs))
+        d = np.linalg.norm(ours[:m] - theirs[:m], axis=-1) * 1000.0   # (m, 12) mm
         e = summarise(d)
-        curves[label.split(":")[0]] = (d.mean(1), d.max(1))
-        rows.append({"run": label, "frames": n, "per_joint_mm": dict(zip(JOINTS, d.mean(0).round(1).tolist())),
-                     **e.as_dict()})
+        curves[label.split(": ")[-1]] = (d.mean(1), d.max(1))
+        rows.append({"run": label, "frames": m, "mask_iou": iou,
+                     "per_joint_mm": dict(zip(JOINTS, d.mean(0).round(1).tolist())), **e.as_dict()})
     retargeted = np.linalg.norm(joints(fit, names) - theirs, axis=-1) * 1000.0
     plot_errors(OUT / "distances.png", curves, FPS, first,
                 title="our joints vs Pose2Sim's keypoints (neither is ground truth)")
-    footage_overlay(OUT / "track")
+    footage_overlay(OUT / "track_excluded")
     lines = ["# Pose2Sim demo: our tracking vs Pose2Sim's keypoints (a peer system, not ground truth)", "",
              f"4 real cameras, 1/4 size ({', '.join(f'{c.size[0]}x{c.size[1]}' for c in data.cameras)}), "
              f"60 Hz, BIHS; compared joints: {', '.join(JOINTS)}", "",
@@ -165,11 +188,12 @@ def main() -> None:
              + f"; used shift {shift:+d} (TRC row 0 = video frame {first})", "",
              f"Retargeting residual on the compared joints: {retargeted.mean():.1f} mm "
              "(how closely our body can follow Pose2Sim's keypoints at all)", "",
-             "| run | frames | mean distance (mm) | mean of per-frame max | frames max <= 100 mm | "
+             "Mask IoU: the masks' overlap with the retargeted body's silhouettes (a fitted body, not the truth).", "",
+             "| run | frames | mask IoU | mean distance (mm) | mean of per-frame max | frames max <= 100 mm | "
              + " | ".join(JOINTS) + " |",
-             "|---|---|---|---|---|" + "---|" * len(JOINTS)]
+             "|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
     for r in rows:
-        lines.append(f"| {r['run']} | {r['frames']} | {r['mean']:.1f} | {r['mean_of_max']:.1f} | "
+        lines.append(f"| {r['run']} | {r['frames']} | {r['mask_iou']:.3f} | {r['mean']:.1f} | {r['mean_of_max']:.1f} | "
                      f"{100 * r['frac_max_le_100']:.1f} % | "
                      + " | ".join(f"{r['per_joint_mm'][j]:.0f}" for j in JOINTS) + " |")
     write_summary(OUT, lines, {"shift": shift, "iou_by_shift": ious, "retarget_residual_mm": float(retargeted.mean()),

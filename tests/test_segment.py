@@ -72,6 +72,27 @@ def test_codebook_drops_what_was_not_background_for_long(background):
         CodebookBackground().apply(img)
 
 
+def test_codebook_learns_around_an_ignored_subject(background):
+    """A box that stands through 30 of 40 learning frames is learned as background (a "ghost":
+    missed while there, found where it left); cut out of those frames, the background under
+    it is learned from the other 10, each pixel's temporal filter counting its own frames."""
+    rng = np.random.default_rng(5)
+    frames = [_scene(0, rng, background) for _ in range(30)] + [_scene(-1, rng, background) for _ in range(10)]
+    plain = CodebookBackground(shadows=False).fit(f[0] for f in frames)
+    cut = CodebookBackground(shadows=False)
+    for img, person, shadow in frames:
+        cut.partial_fit(img, ignore=(person | shadow) if person.any() else None)
+    cut.finish()
+    img, person, shadow = _scene(0, rng, background)
+    empty = _scene(-1, rng, background)[0]
+    assert _iou(clean_mask(plain.apply(img)), person) < 0.1
+    assert clean_mask(plain.apply(empty))[person].mean() > 0.9               # the ghost
+    assert _iou(clean_mask(cut.apply(img)), person | shadow) > 0.9
+    assert not clean_mask(cut.apply(empty)).any()
+    with pytest.raises(InputError, match="ignore mask is 80x60"):
+        cut.partial_fit(img, ignore=np.zeros((60, 80), bool))
+
+
 def _write_camera(folder, frames):
     folder.mkdir(parents=True)
     for i, f in enumerate(frames):
@@ -237,3 +258,26 @@ def test_footage_to_track_to_overlay(tmp_path):
     api.track_dataset(scene, tmp_path / "run2", preset="bihs_fast", particles_scale=0.3, frames="0:1", progress=False)
     with pytest.raises(InputError, match="segment.json"):
         footage_overlay(tmp_path / "run2")
+    # segment again with the track's body cut out of the learning frames (now the footage's own,
+    # the subject's included): footage frame 10 + k is the track's pose k
+    from torchmocap.segment.run import TrackedBody
+    foot = [tmp_path / "foot" / n for n in names]
+    api.segment_footage(foot, scene / "cameras.toml", tmp_path / "masks2", frames="10:14", learn_frames=14,
+                        exclude_track=tmp_path / "run", progress=False)
+    again, first = open_dataset(tmp_path / "masks2"), open_dataset(tmp_path / "masks")
+    # the subject's pixels were cut out, so learning from its frames matches learning from empty ones
+    assert all(_iou(again.foreground(t)[c], first.foreground(t)[c]) > 0.99 for t in range(4) for c in range(3))
+    settings = json.loads((tmp_path / "masks" / "segment.json").read_text())
+    body = TrackedBody(tmp_path / "run", settings, open_dataset(tmp_path / "masks").cameras, 3)
+    assert body.mask(9, 0) is None and body.mask(14, 0) is None
+    cover = body.mask(10, 1)
+    assert cover[data.foreground(0)[1]].mean() > 0.95 and cover.sum() < 3 * data.foreground(0)[1].sum()
+    with pytest.raises(InputError, match="settings of the codebook"):
+        api.segment_footage(foot, scene / "cameras.toml", tmp_path / "m3", method="mog2",
+                            exclude_track=tmp_path / "run", progress=False)
+    with pytest.raises(InputError, match="which segment did not write"):
+        api.segment_footage(foot, scene / "cameras.toml", tmp_path / "m4", exclude_track=tmp_path / "run2",
+                            progress=False)
+    with pytest.raises(InputError, match="other inputs or offsets"):
+        api.segment_footage(foot, scene / "cameras.toml", tmp_path / "m5", offsets=[1, 1, 1],
+                            exclude_track=tmp_path / "run", progress=False)

@@ -110,6 +110,19 @@ def _parser() -> argparse.ArgumentParser:
                     help="accept frames up to 16 px narrower/shorter than the calibration as the calibrated "
                     "image cropped at its right/bottom edge (H.264 codes 1080 px as 1088 and crops 8; "
                     "Pose2Sim's demo cam01/cam02 need it); without it a size mismatch is an error")
+    sg.add_argument("--eps", type=float, default=15.0,
+                    help="codebook: colour distortion a background pixel may show (grey levels; learning uses "
+                    "2/3 of it; default: %(default)s).  Lower separates a subject from a background of similar "
+                    "colour (skin in front of a beige wall)")
+    sg.add_argument("--brightness", type=float, nargs=2, default=(0.6, 1.25), metavar=("LOW", "HIGH"),
+                    help="codebook: brightness range, relative to a codeword's, that still matches it (default: "
+                    "0.6 1.25); narrower (e.g. 0.8 1.15) finds more of a subject close to the background's hue")
+    sg.add_argument("--exclude-track", metavar="RUN",
+                    help="footage without an empty plate whose subject stays in places: a track (result folder) "
+                    "of an earlier segmentation of the same inputs; the tracked body's silhouette is cut out of "
+                    "every learning frame, so the model learns only what the body did not cover")
+    sg.add_argument("--exclude-margin", type=int, default=10, metavar="PX",
+                    help="with --exclude-track: dilation of the tracked silhouette (default: %(default)s)")
 
     ov = sub.add_parser("overlay", help="video of a tracked model over the camera footage it came from",
                         description="For a track of a mask folder written by torchmocap segment: reads the "
@@ -422,7 +435,8 @@ def main(argv: list[str] | None = None) -> int:
                                     background=args.background, learn_frames=args.learn_frames,
                                     frames=args.frames, offsets=args.offsets, scale=args.scale,
                                     shadows=not args.no_shadows, min_area=args.min_area,
-                                    cropped=args.cropped_frames)
+                                    cropped=args.cropped_frames, eps=args.eps, brightness=args.brightness,
+                                    exclude_track=args.exclude_track, exclude_margin=args.exclude_margin)
             print(f"wrote {s['frames']} frames of masks for {len(s['cameras'])} cameras to {s['out']} "
                   f"(track it with: torchmocap track {s['out']} OUT --fps <frame rate> --init ...)")
         elif args.command == "overlay":

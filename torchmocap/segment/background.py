@@ -66,8 +66,11 @@ class CodebookBackground(BackgroundModel):
         hi = np.minimum(self.beta * self.imax, self.imin / self.alpha)
         return self.used & (dist <= eps) & (bright >= lo) & (bright <= hi)
 
-    def partial_fit(self, frame: np.ndarray) -> "CodebookBackground":
-        """Learn from one background frame (BGR uint8)."""
+    def partial_fit(self, frame: np.ndarray, ignore: np.ndarray | None = None) -> "CodebookBackground":
+        """Learn from one frame (BGR uint8).  Pixels where ``ignore (H, W)`` is set are not
+        background in this frame (the subject is there) and are skipped: each pixel's clock
+        counts only the frames it learned from, and the temporal filter of :meth:`finish` is
+        relative to that count."""
         x = frame.astype(np.float32)
         H, W = x.shape[:2]
         if self.n == 0:
@@ -75,18 +78,24 @@ class CodebookBackground(BackgroundModel):
             self.imin, self.imax = np.zeros((H, W, self.K), np.float32), np.zeros((H, W, self.K), np.float32)
             self.f, self.lam, self.p, self.q = (np.zeros((H, W, self.K), np.int32) for _ in range(4))
             self.used = np.zeros((H, W, self.K), bool)
+            self.seen = np.zeros((H, W), np.int32)
         elif x.shape[:2] != self.v.shape[:2]:
             raise InputError(f"frame is {W}x{H}, the model was started with "
                              f"{self.v.shape[1]}x{self.v.shape[0]}")
+        if ignore is not None and np.shape(ignore) != (H, W):
+            raise InputError(f"the ignore mask is {np.shape(ignore)[1]}x{np.shape(ignore)[0]}, the frame {W}x{H}")
         self.n += 1
-        t = self.n
+        learn = np.ones((H, W), bool) if ignore is None else ~np.asarray(ignore, bool)
+        self.seen += learn
+        clock = self.seen
         bright = np.sqrt((x * x).sum(-1))
         m = self._match(x, self.eps_train)
         hit = m.any(-1)
         k = np.where(hit, m.argmax(-1), -1)
         # update matched codewords
-        r, c = np.nonzero(hit)
+        r, c = np.nonzero(hit & learn)
         kk = k[r, c]
+        t = clock[r, c]
         f = self.f[r, c, kk].astype(np.float32)[:, None]
         self.v[r, c, kk] = (f * self.v[r, c, kk] + x[r, c]) / (f + 1)
         self.imin[r, c, kk] = np.minimum(self.imin[r, c, kk], bright[r, c])
@@ -95,9 +104,10 @@ class CodebookBackground(BackgroundModel):
         self.lam[r, c, kk] = np.maximum(self.lam[r, c, kk], t - self.q[r, c, kk])
         self.q[r, c, kk] = t
         # new codewords: a free slot, else the stalest one
-        r, c = np.nonzero(~hit)
+        r, c = np.nonzero(~hit & learn)
+        t = clock[r, c]
         free = ~self.used[r, c]
-        stale = np.where(self.used[r, c], self.lam[r, c] + (t - self.q[r, c]), -1)
+        stale = np.where(self.used[r, c], self.lam[r, c] + (t[:, None] - self.q[r, c]), -1)
         kk = np.where(free.any(-1), free.argmax(-1), stale.argmax(-1))
         self.v[r, c, kk] = x[r, c]
         self.imin[r, c, kk] = self.imax[r, c, kk] = bright[r, c]
@@ -111,8 +121,9 @@ class CodebookBackground(BackgroundModel):
         """Temporal filtering after training: drop codewords absent for more than half of it."""
         if self.n == 0:
             raise InputError("the codebook saw no background frames")
-        lam = np.maximum(self.lam, self.n - self.q + self.p - 1)
-        self.used &= lam <= self.n // 2
+        clock = self.seen[..., None]
+        lam = np.maximum(self.lam, clock - self.q + self.p - 1)
+        self.used &= lam <= clock // 2
         self.f[~self.used] = 0
         return self
 

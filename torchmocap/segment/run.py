@@ -10,7 +10,11 @@
 
 The background model learns from ``background`` inputs (empty-scene recordings, one per camera)
 or, without them, from the first ``learn_frames`` frames of the inputs themselves (the subject
-must then move through them).
+must then move through them).  Footage whose subject never leaves a spot for long leaves a
+"ghost" of the subject in a model learned from it; ``exclude_track`` (a track of an earlier
+segmentation of the same footage) cuts the tracked body's silhouette, dilated by
+``exclude_margin`` px, out of every learning frame, so that the model learns only what the
+body did not cover (segment, track, segment again with the track excluded, track again).
 
 Lens distortion: the silhouette rasteriser is a pinhole model, so frames of a camera with
 distortion are undistorted (``cv2.initUndistortRectifyMap`` with the same K) before
@@ -47,6 +51,10 @@ class SegmentOptions:
     close_px: int = 7
     min_area: int = 50
     cropped: bool = False
+    eps: float = 15.0
+    brightness: tuple[float, float] = (0.6, 1.25)
+    exclude_track: str | None = None
+    exclude_margin: int = 10
 
 
 CROP_TOLERANCE = 16         # px: an H.264 frame is coded in 16-px macroblocks and cropped after
@@ -77,12 +85,67 @@ def fit_sizes(cams: list, sources: list, cropped: bool, what: str = "frames") ->
     return fitted
 
 
+class TrackedBody:
+    """The dilated silhouettes of a track's body per footage frame, for ``exclude_track``.
+
+    Args: run: a result folder of ``torchmocap track`` whose dataset is a mask folder written
+    by ``segment`` from the same inputs and offsets as ``settings``; cameras: the cameras of
+    the new segmentation (undistorted, scaled); margin: dilation in pixels.
+    """
+
+    def __init__(self, run: str | Path, settings: dict, cameras: list, margin: int):
+        import torch
+
+        from ..body.kinematics import BodyModel
+        from ..body.outer import OuterShape
+        from ..io.poses import load_pose_sequence
+        from ..render.silhouette import SilhouetteRenderer
+        run = Path(run)
+        if not (run / "track.json").exists() or not (run / "poses.npz").exists():
+            raise InputError(f"{run}: not a finished torchmocap track folder (track.json and poses.npz needed)")
+        meta = json.loads((run / "track.json").read_text())
+        seg_path = Path(meta["dataset"]) / "segment.json"
+        if not seg_path.exists():
+            raise InputError(f"{run} tracked {meta['dataset']}, which segment did not write: its footage frames "
+                             "are unknown")
+        seg = json.loads(seg_path.read_text())
+        if seg["videos"] != settings["videos"] or seg["offsets"] != settings["offsets"]:
+            raise InputError(f"{run} tracked a segmentation of other inputs or offsets ({seg_path})")
+        if margin < 0:
+            raise InputError(f"exclude margin must be >= 0 px, got {margin}")
+        seq = load_pose_sequence(run / "poses.npz")
+        self.model = BodyModel(lengths=seq.lengths.double())
+        self.poses = seq.poses.double()
+        self.first = int(seg["start"]) + int(meta["frames"][0])       # footage frame of pose 0
+        ell = OuterShape(self.model.tables).primitives(self.model.lengths, float(meta.get("scale", 1.0)))
+        self.renderers = [SilhouetteRenderer([cam], ell) for cam in cameras]     # one camera at a time
+        self.cameras = cameras
+        self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2) if margin else None
+        self._torch = torch
+
+    def mask(self, frame: int, camera: int) -> np.ndarray | None:
+        """The ``(H, W)`` bool dilated silhouette in camera ``camera`` at footage ``frame``
+        (None where the track has no pose)."""
+        i = frame - self.first
+        if not 0 <= i < len(self.poses):
+            return None
+        w, h = self.cameras[camera].size
+        with self._torch.no_grad():
+            sil = self.renderers[camera].render(self.model(self.poses[i:i + 1]))[0, 0, :h, :w].numpy()
+        m = sil.astype(np.uint8)
+        return (cv2.dilate(m, self.kernel) if self.kernel is not None else m).astype(bool)
+
+
 def segment(videos: list, calibration: str | Path, out: str | Path, opts: SegmentOptions = SegmentOptions(),
             background: list | None = None, progress: bool = True) -> dict:
     """Write the mask folder ``out``; returns a summary (folder, frames, camera names, sizes)."""
     from tqdm import tqdm
     if opts.method not in METHODS:
         raise InputError(f"unknown background model {opts.method!r}; choose one of {METHODS}")
+    if opts.method != "codebook" and (opts.exclude_track or opts.eps != 15.0 or tuple(opts.brightness) != (0.6, 1.25)):
+        raise InputError("--exclude-track, --eps and --brightness are settings of the codebook model")
+    if opts.exclude_track and background is not None:
+        raise InputError("--exclude-track applies to learning from the footage itself, not from --background")
     out = Path(out)
     cams = load_cameras(calibration)
     if len(cams) != len(videos):
@@ -101,14 +164,21 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
                 "background": None if background is None else [str(Path(b).resolve()) for b in background],
                 **asdict(opts)}
     settings["offsets"] = list(opts.offsets) if opts.offsets else None
+    settings["brightness"] = list(opts.brightness)
+    if opts.exclude_track:
+        settings["exclude_track"] = str(Path(opts.exclude_track).resolve())
     meta = out / "segment.json"
-    if meta.exists() and {**asdict(SegmentOptions()), **json.loads(meta.read_text())} != settings:
+    defaults = json.loads(json.dumps(asdict(SegmentOptions())))          # settings added since: their defaults
+    if meta.exists() and {**defaults, **json.loads(meta.read_text())} != settings:
         raise InputError(f"{out} holds masks made with other settings; choose another folder or delete it")
     out.mkdir(parents=True, exist_ok=True)
     meta.write_text(json.dumps(settings, indent=2) + "\n")
     scaled = [c.scaled(opts.scale) if opts.scale != 1.0 else c for c in cams]
     pinhole = [replace(c, dist=np.zeros(5)) for c in scaled]
     write_toml_calibration(out / "cameras.toml", pinhole)
+    body = TrackedBody(opts.exclude_track, settings, pinhole, opts.exclude_margin) if opts.exclude_track else None
+    kw = {} if opts.method != "codebook" else {"eps_detect": opts.eps, "eps_train": opts.eps * 2 / 3,
+                                                "alpha": opts.brightness[0], "beta": opts.brightness[1]}
     for i, (cam, src) in enumerate(zip(scaled, sources)):
         folder, frames = out / "masks" / cam.name, out / "images" / cam.name
         todo = [t for t in range(opts.start, stop) if not ((folder / frame_name(t - opts.start)).exists()
@@ -117,9 +187,12 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
             continue
         learn_src = src if background is None else open_sources([background[i]], None, opts.scale)[0]
         undistort = undistorter(cam)
-        model = make_background(opts.method, shadows=opts.shadows)
-        model.fit(undistort(f) for f in tqdm(learn_src.read(0, opts.learn_frames), desc=f"background {cam.name}",
-                                             unit="frame", disable=not progress))
+        model = make_background(opts.method, shadows=opts.shadows, **kw)
+        for t, f in enumerate(tqdm(learn_src.read(0, opts.learn_frames), desc=f"background {cam.name}",
+                                   unit="frame", disable=not progress)):
+            covered = None if body is None else body.mask(t, i)
+            model.partial_fit(undistort(f), *(() if covered is None else (covered,)))
+        model.finish()
         bar = tqdm(range(todo[0], stop), desc=f"segment {cam.name}", unit="frame", disable=not progress)
         for t, img in zip(bar, src.read(todo[0], stop)):
             name, frame = folder / frame_name(t - opts.start), frames / frame_name(t - opts.start)
