@@ -6,7 +6,8 @@ d.o.f. set, BIHS, seed 0, started from the ground truth of the first frame):
   (b) 13_30 tracked with the graph learned (torchmocap learn) from the *tracked* output of
       uninformed 13_29, with match radii of 5 cm (the thesis's eps_sn), 8 and 10 cm (our
       default, --match-radius), with the thesis's successor poses at 10 cm
-      (--successor-poses), against uninformed BIHS, and the control: low-variance BIHS without
+      (--successor-poses), at 10 cm with the graph also learning from 13_30 as it goes
+      (--graph G --learn), against uninformed BIHS, and the control: low-variance BIHS without
       the predictions (--low-variance);
   (c) 13_30 with the neural next-pose model (checkpoints/next_pose_cmu13.pt, trained on the
       ground truth of 13_29) as a proposal beside the graph (--proposal), also making frames
@@ -63,6 +64,7 @@ def main() -> None:
         api.learn_graph([OUT / "13_29_uninformed" / "poses.npz"], graph)
     rows += [run("13_30_uninformed", "13_30")]
     rows += [run(f"13_30_informed_{int(100 * r)}cm", "13_30", graph=str(graph), match_radius=r) for r in (0.05, 0.08, 0.10)]
+    rows += [run("13_30_informed_10cm_learning", "13_30", graph=str(graph), match_radius=0.10, learn=True)]
     rows += [run("13_30_informed_10cm_successor_poses", "13_30", graph=str(graph), joint_motion=False)]
     ckpt = str(ROOT / "checkpoints" / "next_pose_cmu13.pt")
     rows += [run("13_30_informed_10cm_neural_proposals", "13_30", graph=str(graph), proposal=ckpt),
