@@ -267,6 +267,13 @@ def test_footage_to_track_to_overlay(tmp_path):
     again, first = open_dataset(tmp_path / "masks2"), open_dataset(tmp_path / "masks")
     # the subject's pixels were cut out, so learning from its frames matches learning from empty ones
     assert all(_iou(again.foreground(t)[c], first.foreground(t)[c]) > 0.99 for t in range(4) for c in range(3))
+    # a new version of the track makes those masks stale: the folder refuses it
+    from torchmocap.io.poses import load_pose_sequence
+    seq = load_pose_sequence(tmp_path / "run" / "poses.npz")
+    save_pose_sequence(tmp_path / "run" / "poses.npz", PoseSequence(seq.poses + 0.01, seq.lengths, seq.fps))
+    with pytest.raises(InputError, match="other settings"):
+        api.segment_footage(foot, scene / "cameras.toml", tmp_path / "masks2", frames="10:14", learn_frames=14,
+                            exclude_track=tmp_path / "run", progress=False)
     settings = json.loads((tmp_path / "masks" / "segment.json").read_text())
     body = TrackedBody(tmp_path / "run", settings, open_dataset(tmp_path / "masks").cameras, 3)
     assert body.mask(9, 0) is None and body.mask(14, 0) is None

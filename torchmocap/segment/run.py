@@ -22,6 +22,7 @@ segmentation, and ``cameras.toml`` holds those cameras with zero distortion.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -165,8 +166,10 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
                 **asdict(opts)}
     settings["offsets"] = list(opts.offsets) if opts.offsets else None
     settings["brightness"] = list(opts.brightness)
-    if opts.exclude_track:
+    if opts.exclude_track:       # the track's poses too: masks cached from another version are stale
         settings["exclude_track"] = str(Path(opts.exclude_track).resolve())
+        poses = Path(opts.exclude_track) / "poses.npz"
+        settings["exclude_track_sha1"] = hashlib.sha1(poses.read_bytes()).hexdigest() if poses.exists() else None
     meta = out / "segment.json"
     defaults = json.loads(json.dumps(asdict(SegmentOptions())))          # settings added since: their defaults
     if meta.exists() and {**defaults, **json.loads(meta.read_text())} != settings:
