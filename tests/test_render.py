@@ -127,6 +127,14 @@ def test_partial_render(model, spaces, ell, rig):
     assert int(m_arm.sum()) < int(fast.render(kin).sum())
     with pytest.raises(InputError, match="no outer ellipsoid"):
         fast.render(kin, parts=[model.tables.part_index("SBL")])
+    # the kernel arrays of the last part set are reused by identity only for immutable sets: a
+    # list changed in place, or another tuple, gets its own
+    ta, tl, lst = tuple(arm), tuple(legs), list(arm)
+    assert torch.equal(fast.render(kin, parts=ta), m_arm) and torch.equal(fast.render(kin, parts=ta), m_arm)
+    assert torch.equal(fast.render(kin, parts=tl), m_legs)
+    assert torch.equal(fast.render(kin, parts=lst), m_arm)
+    lst[:] = legs
+    assert torch.equal(fast.render(kin, parts=lst), m_legs)
 
 
 def test_fused_pose_scoring_matches_separate_path(model, spaces, ell, rig):

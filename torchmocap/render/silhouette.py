@@ -64,6 +64,8 @@ class SilhouetteRenderer:
         self.matrices = CameraMatrices.from_cameras(self.cameras, allow_distortion)
         self.sizes = self.matrices.sizes
         self._arg_cache: dict = {}
+        self._last_parts: tuple = (object(), None)     # (parts object, its kernel arrays)
+        self._checked_obs = None                       # the observation last checked against the cameras
 
     def observe(self, foreground, blocking=None) -> ForegroundObservation:
         """Preprocess one frame's C foreground masks (and optional blocking layers I_B)."""
@@ -80,6 +82,9 @@ class SilhouetteRenderer:
     def _ellipsoid_args(self, parts) -> tuple:
         """Kernel arrays (parts, centres, radii) of the ellipsoids of ``parts``, cached: a
         tracker renders the same few part subsets thousands of times."""
+        last, last_args = self._last_parts
+        if parts is last:              # a sampler stage scores the same part set layer after layer
+            return last_args
         key = None if parts is None else tuple(sorted(int(p) for p in parts))
         args = self._arg_cache.get(key)
         if args is None:
@@ -87,6 +92,8 @@ class SilhouetteRenderer:
             args = (ell.parts.numpy().astype(np.int64), np.ascontiguousarray(ell.centres.double().numpy()),
                     np.ascontiguousarray(ell.radii.double().numpy()))
             self._arg_cache[key] = args
+        if parts is None or isinstance(parts, (tuple, frozenset)):     # immutable: safe to know by identity
+            self._last_parts = (parts, args)
         return args
 
     def _pose_args(self, kin: Kinematics, parts) -> tuple:
@@ -95,9 +102,12 @@ class SilhouetteRenderer:
         return (R, T, *self._ellipsoid_args(parts))
 
     def _check_obs(self, obs: ForegroundObservation) -> None:
+        if obs is self._checked_obs:   # one frame's observation is scored a hundred times
+            return
         if not np.array_equal(obs.sizes, self.sizes):
             raise InputError(f"observation image sizes {obs.sizes.tolist()} do not match the "
                              f"cameras {self.sizes.tolist()}")
+        self._checked_obs = obs
 
     def _conics(self, kin: Kinematics, ell: Ellipsoids):
         centres, axes = posed_ellipsoids(kin, ell)

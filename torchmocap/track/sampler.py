@@ -155,7 +155,7 @@ class Sampler:
                     noise, scale = torch.randn(n, d, generator=generator, dtype=torch.float64), cov.diagonal().sqrt()
                 else:
                     noise, scale = gaussian_noise(n, cov, generator), torch.ones(d, dtype=torch.float64)
-            elite = int(torch.argmin(cur.errors)) if cfg.elitist else -1   # re-evaluated undisturbed
+            elite = int(cur.errors.numpy().argmin()) if cfg.elitist else -1   # re-evaluated undisturbed
             x = np.empty((n, self.space.dim))
             layer_kernels.propagate(cur.x.numpy(), cur.log_w.numpy(), u0, noise.numpy(), cols,
                                     scale.numpy(), elite, self.lower, self.upper, self.wrap_np, x)
