@@ -89,7 +89,9 @@ def _parser() -> argparse.ArgumentParser:
                         "--learn-frames frames of the footage, segments every frame, suppresses cast "
                         "shadows, cleans the masks (opening, closing, small components) and writes "
                         "OUT/cameras.toml + OUT/masks/<cam>/NNNNNN.png.  Masks already written with the "
-                        "same settings are kept (a re-run only fills in what is missing).")
+                        "same settings are kept (a re-run only fills in what is missing).  Footage without an "
+                        "empty-scene recording whose subject stands still for long: segment, track, then "
+                        "segment again into a new folder with --exclude-track of that track, and track again.")
     sg.add_argument("videos", nargs="+", help="one synchronised video file or image folder per camera, "
                     "in the order of the calibration's cameras")
     sg.add_argument("--calibration", required=True, help="calibration of the cameras at the footage's resolution")
