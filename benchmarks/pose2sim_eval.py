@@ -84,12 +84,13 @@ def silhouettes(poses_file: Path, cameras) -> np.ndarray:
 def best_shift(sil: np.ndarray, data, shifts=range(-3, 4)) -> tuple[int, dict]:
     """The shift s maximising the IoU of the silhouette of TRC row j with the masks of video
     frame j - s, summed over the frames all shifts share; returns (s, {s: IoU})."""
-    n = min(len(sil), len(data))
+    n = len(data)
     masks = [data.foreground(t) for t in range(n)]
+    rows = range(max(0, max(shifts)), min(len(sil), n + min(shifts)))     # row j and frame j - s exist for every s
     iou = {}
     for s in shifts:
         inter = union = 0
-        for j in range(max(shifts), n + min(shifts)):
+        for j in rows:
             for c, cam in enumerate(data.cameras):
                 w, h = cam.size
                 a, b = sil[j, c, :h, :w], masks[j - s][c]
