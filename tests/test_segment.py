@@ -260,7 +260,7 @@ def test_footage_to_track_to_overlay(tmp_path):
         footage_overlay(tmp_path / "run2")
     # segment again with the track's body cut out of the learning frames (now the footage's own,
     # the subject's included): footage frame 10 + k is the track's pose k
-    from torchmocap.segment.run import TrackedBody
+    from torchmocap.segment.run import tracked_body
     foot = [tmp_path / "foot" / n for n in names]
     api.segment_footage(foot, scene / "cameras.toml", tmp_path / "masks2", frames="10:14", learn_frames=14,
                         exclude_track=tmp_path / "run", progress=False)
@@ -275,7 +275,7 @@ def test_footage_to_track_to_overlay(tmp_path):
         api.segment_footage(foot, scene / "cameras.toml", tmp_path / "masks2", frames="10:14", learn_frames=14,
                             exclude_track=tmp_path / "run", progress=False)
     settings = json.loads((tmp_path / "masks" / "segment.json").read_text())
-    body = TrackedBody(tmp_path / "run", settings, open_dataset(tmp_path / "masks").cameras, 3)
+    body = tracked_body(tmp_path / "run", settings, open_dataset(tmp_path / "masks").cameras, 3)
     assert body.mask(9, 0) is None and body.mask(14, 0) is None
     cover = body.mask(10, 1)
     assert cover[data.foreground(0)[1]].mean() > 0.95 and cover.sum() < 3 * data.foreground(0)[1].sum()

@@ -86,55 +86,21 @@ def fit_sizes(cams: list, sources: list, cropped: bool, what: str = "frames") ->
     return fitted
 
 
-class TrackedBody:
-    """The dilated silhouettes of a track's body per footage frame, for ``exclude_track``.
-
-    Args: run: a result folder of ``torchmocap track`` whose dataset is a mask folder written
-    by ``segment`` from the same inputs and offsets as ``settings``; cameras: the cameras of
-    the new segmentation (undistorted, scaled); margin: dilation in pixels.
-    """
-
-    def __init__(self, run: str | Path, settings: dict, cameras: list, margin: int):
-        import torch
-
-        from ..body.kinematics import BodyModel
-        from ..body.outer import OuterShape
-        from ..io.poses import load_pose_sequence
-        from ..render.silhouette import SilhouetteRenderer
-        run = Path(run)
-        if not (run / "track.json").exists() or not (run / "poses.npz").exists():
-            raise InputError(f"{run}: not a finished torchmocap track folder (track.json and poses.npz needed)")
-        meta = json.loads((run / "track.json").read_text())
-        seg_path = Path(meta["dataset"]) / "segment.json"
-        if not seg_path.exists():
-            raise InputError(f"{run} tracked {meta['dataset']}, which segment did not write: its footage frames "
-                             "are unknown")
-        seg = json.loads(seg_path.read_text())
-        if seg["videos"] != settings["videos"] or seg["offsets"] != settings["offsets"]:
-            raise InputError(f"{run} tracked a segmentation of other inputs or offsets ({seg_path})")
-        if margin < 0:
-            raise InputError(f"exclude margin must be >= 0 px, got {margin}")
-        seq = load_pose_sequence(run / "poses.npz")
-        self.model = BodyModel(lengths=seq.lengths.double())
-        self.poses = seq.poses.double()
-        self.first = int(seg["start"]) + int(meta["frames"][0])       # footage frame of pose 0
-        ell = OuterShape(self.model.tables).primitives(self.model.lengths, float(meta.get("scale", 1.0)))
-        self.renderers = [SilhouetteRenderer([cam], ell) for cam in cameras]     # one camera at a time
-        self.cameras = cameras
-        self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2) if margin else None
-        self._torch = torch
-
-    def mask(self, frame: int, camera: int) -> np.ndarray | None:
-        """The ``(H, W)`` bool dilated silhouette in camera ``camera`` at footage ``frame``
-        (None where the track has no pose)."""
-        i = frame - self.first
-        if not 0 <= i < len(self.poses):
-            return None
-        w, h = self.cameras[camera].size
-        with self._torch.no_grad():
-            sil = self.renderers[camera].render(self.model(self.poses[i:i + 1]))[0, 0, :h, :w].numpy()
-        m = sil.astype(np.uint8)
-        return (cv2.dilate(m, self.kernel) if self.kernel is not None else m).astype(bool)
+def tracked_body(run: str | Path, settings: dict, cameras: list, margin: int):
+    """The silhouettes (:class:`~..track.silhouettes.TrackSilhouettes`, numbered by footage
+    frame) of ``run``, a track of a mask folder that ``segment`` wrote from the same inputs and
+    offsets as ``settings``, drawn into ``cameras`` (those of the new segmentation)."""
+    from ..track.silhouettes import TrackSilhouettes
+    body = TrackSilhouettes(run, cameras, margin)
+    seg_path = Path(body.meta["dataset"]) / "segment.json"
+    if not seg_path.exists():
+        raise InputError(f"{run} tracked {body.meta['dataset']}, which segment did not write: its footage "
+                         "frames are unknown")
+    seg = json.loads(seg_path.read_text())
+    if seg["videos"] != settings["videos"] or seg["offsets"] != settings["offsets"]:
+        raise InputError(f"{run} tracked a segmentation of other inputs or offsets ({seg_path})")
+    body.first += int(seg["start"])              # the tracked folder's frame 0 is this footage frame
+    return body
 
 
 def segment(videos: list, calibration: str | Path, out: str | Path, opts: SegmentOptions = SegmentOptions(),
@@ -179,7 +145,7 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
     scaled = [c.scaled(opts.scale) if opts.scale != 1.0 else c for c in cams]
     pinhole = [replace(c, dist=np.zeros(5)) for c in scaled]
     write_toml_calibration(out / "cameras.toml", pinhole)
-    body = TrackedBody(opts.exclude_track, settings, pinhole, opts.exclude_margin) if opts.exclude_track else None
+    body = tracked_body(opts.exclude_track, settings, pinhole, opts.exclude_margin) if opts.exclude_track else None
     kw = {} if opts.method != "codebook" else {"eps_detect": opts.eps, "eps_train": opts.eps * 2 / 3,
                                                 "alpha": opts.brightness[0], "beta": opts.brightness[1]}
     for i, (cam, src) in enumerate(zip(scaled, sources)):

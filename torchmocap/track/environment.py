@@ -163,41 +163,19 @@ class OtherPeople:
     """
 
     def __init__(self, runs, cameras, margin: int = 2):
-        import json
-
-        import cv2
-
-        from ..io.poses import load_pose_sequence
-        from ..render.silhouette import SilhouetteRenderer
-        self.people = []
-        for run in runs:
-            run = Path(run)
-            meta_path = run / "track.json"
-            if not meta_path.exists() or not (run / "poses.npz").exists():
-                raise InputError(f"{run}: not a finished track of another person (track.json and poses.npz needed)")
-            meta = json.loads(meta_path.read_text())
-            seq = load_pose_sequence(run / "poses.npz")
-            model = BodyModel(lengths=seq.lengths)
-            renderer = SilhouetteRenderer(cameras, OuterShape(model.tables).primitives(model.lengths, meta["scale"]))
-            self.people.append((int(meta["frames"][0]), seq.poses, model, renderer))
-        self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1)) if margin else None
+        from .silhouettes import TrackSilhouettes
+        self.people = [TrackSilhouettes(run, cameras, margin) for run in runs]
         self.sizes = [tuple(c.size) for c in cameras]
 
     def silhouettes(self, t: int) -> list[np.ndarray]:
         """``(H, W)`` bool per camera: where the other people are at frame t (their tracks'
         poses; nothing for a person whose track does not cover t)."""
-        import cv2
         out = [np.zeros((h, w), bool) for w, h in self.sizes]
-        for start, poses, model, renderer in self.people:
-            if not 0 <= t - start < len(poses):
-                continue
-            with torch.no_grad():
-                masks = renderer.render(model(poses[t - start:t - start + 1].double()))[0].numpy()
-            for c, (w, h) in enumerate(self.sizes):
-                m = masks[c, :h, :w]
-                if self.kernel is not None:
-                    m = cv2.dilate(m.astype(np.uint8), self.kernel).astype(bool)
-                out[c] |= m
+        for person in self.people:
+            for c in range(len(out)):
+                m = person.mask(t, c)
+                if m is not None:
+                    out[c] |= m
         return out
 
     def remove(self, t: int, foreground, blocking):

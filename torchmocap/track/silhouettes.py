@@ -1,0 +1,58 @@
+"""The body of a finished track drawn into cameras frame by frame, widened by a margin: the
+other people a run removes from its foreground (:class:`.environment.OtherPeople`) and the
+subject that ``segment --exclude-track`` cuts out of its learning frames."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from ..body.kinematics import BodyModel
+from ..body.outer import OuterShape
+from ..errors import InputError
+from ..io.poses import load_pose_sequence
+from ..render.silhouette import SilhouetteRenderer
+
+
+class TrackSilhouettes:
+    """Silhouettes of the tracked body of a result folder of ``torchmocap track``.
+
+    Args:
+        run: the result folder (``track.json``, ``poses.npz``); cameras: the cameras to draw
+        into (any resolution: the poses are in world coordinates); margin: dilation in pixels.
+
+    Attributes: ``meta`` (the run's ``track.json``); ``first``: the frame of pose 0, in the
+    tracked dataset's numbering (a caller that numbers frames otherwise shifts it, as
+    ``segment`` does for footage frames).
+    """
+
+    def __init__(self, run: str | Path, cameras: list, margin: int):
+        run = Path(run)
+        if not (run / "track.json").exists() or not (run / "poses.npz").exists():
+            raise InputError(f"{run}: not a finished track (a result folder of torchmocap track, with "
+                             "track.json and poses.npz)")
+        if margin < 0:
+            raise InputError(f"the silhouette margin must be >= 0 px, got {margin}")
+        self.meta = json.loads((run / "track.json").read_text())
+        seq = load_pose_sequence(run / "poses.npz")
+        self.model = BodyModel(lengths=seq.lengths.double())
+        self.poses = seq.poses.double()
+        self.first = int(self.meta["frames"][0])
+        ell = OuterShape(self.model.tables).primitives(self.model.lengths, float(self.meta.get("scale", 1.0)))
+        self.cameras = list(cameras)
+        self.renderers = [SilhouetteRenderer([cam], ell) for cam in self.cameras]   # one camera at a time
+        self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2) if margin else None
+
+    def mask(self, frame: int, camera: int) -> np.ndarray | None:
+        """The ``(H, W)`` bool widened silhouette in camera ``camera`` at ``frame`` (None where
+        the track has no pose)."""
+        i = frame - self.first
+        if not 0 <= i < len(self.poses):
+            return None
+        w, h = self.cameras[camera].size
+        with torch.no_grad():
+            m = self.renderers[camera].render(self.model(self.poses[i:i + 1]))[0, 0, :h, :w].numpy()
+        return (cv2.dilate(m.astype(np.uint8), self.kernel) if self.kernel is not None else m).astype(bool)
