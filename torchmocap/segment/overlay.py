@@ -12,17 +12,13 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import torch
 
-from ..body.kinematics import BodyModel
-from ..body.outer import OuterShape
 from ..errors import InputError
 from ..io.calibration import load_cameras
 from ..io.masks import open_dataset
-from ..io.poses import load_pose_sequence
 from ..io.video import open_sources
 from ..render.overlay import OverlayVideo
-from ..render.silhouette import SilhouetteRenderer
+from ..track.silhouettes import TrackSilhouettes
 from .run import fit_sizes, undistorter
 
 TINT = np.array([40, 40, 230], np.float32)      # BGR red
@@ -53,26 +49,19 @@ def footage_overlay(run: str | Path, out: str | Path | None = None, progress: bo
         raise InputError(f"{dataset} was not written by torchmocap segment (no segment.json): its footage is unknown")
     seg = json.loads(seg_path.read_text())
     data = open_dataset(dataset, meta["fps"])
-    seq = load_pose_sequence(run / "poses.npz")
-    model = BodyModel(lengths=seq.lengths.double())
-    ell = OuterShape(model.tables).primitives(model.lengths, float(meta.get("scale", 1.0)))
-    renderer = SilhouetteRenderer(data.cameras, ell)
+    body = TrackSilhouettes(run, data.cameras, 0)
     sources = open_sources(seg["videos"], seg["offsets"], seg["scale"])
     originals = fit_sizes(load_cameras(seg["calibration"]), sources, seg.get("cropped", False))
     undistort = [undistorter(c.scaled(seg["scale"]) if seg["scale"] != 1.0 else c) for c in originals]
-    first = seg["start"] + int(meta["frames"][0])
-    n = len(seq.poses)
+    first = seg["start"] + body.first
+    n = len(body.poses)
     readers = [s.read(first, first + n) for s in sources]
     out = run / "overlay_footage.mp4" if out is None else Path(out)
     video = OverlayVideo(out, meta["fps"])
     try:
         for i in tqdm(range(n), desc="overlay", unit="frame", disable=not progress):
-            with torch.no_grad():
-                masks = renderer.render(model(seq.poses[i:i + 1].double()))[0].numpy()
-            panels = []
-            for c, (cam, rd) in enumerate(zip(data.cameras, readers)):
-                w, h = cam.size
-                panels.append(footage_panel(undistort[c](next(rd)), masks[c, :h, :w], cam.name))
+            panels = [footage_panel(undistort[c](next(rd)), body.mask(body.first + i, c), cam.name)
+                      for c, (cam, rd) in enumerate(zip(data.cameras, readers))]
             H = max(p.shape[0] for p in panels)
             panels = [np.pad(p, ((0, H - p.shape[0]), (0, 2), (0, 0)), constant_values=60) for p in panels]
             video.write(np.concatenate(panels, 1))
