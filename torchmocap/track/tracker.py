@@ -137,8 +137,7 @@ class Tracker:
 
     def score(self, x: torch.Tensor, obs, parts=None) -> torch.Tensor:
         """``(N,)`` float64 shape errors of reduced poses ``x (N, D)``."""
-        err = self.renderer.score_poses(x, self.fk, obs, parts).error
-        return torch.from_numpy(err.cpu().numpy().sum(1).astype(np.float64))    # ShapeScores.total, in numpy
+        return self.renderer.score_poses(x, self.fk, obs, parts).total.double()
 
     def track(self, frame: int, foreground, blocking=None, refine: int = 1, images=None) -> FrameResult:
         """Track one frame; ``refine`` > 1 runs the sampler that many times on it (used on the
