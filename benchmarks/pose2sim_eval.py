@@ -48,6 +48,7 @@ from torchmocap.evaluate.metrics import summarise
 from torchmocap.evaluate.plots import plot_errors
 from torchmocap.io.masks import open_dataset
 from torchmocap.io.poses import PoseSequence, load_pose_sequence, save_pose_sequence
+from torchmocap.motion.snippets import load_joint_track
 from torchmocap.render.silhouette import SilhouetteRenderer
 from torchmocap.retarget.fit import load_correspondence
 from torchmocap.retarget.sources import load_source
@@ -65,11 +66,8 @@ JOINTS = ("LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle",
 
 def joints(poses_file: Path, names: dict) -> np.ndarray:
     """``(T, 12, 3)`` positions (m) of the compared joints of a native pose file."""
-    seq = load_pose_sequence(poses_file)
-    model = BodyModel(lengths=seq.lengths.double())
-    with torch.no_grad():
-        tr = model(seq.poses.double()).translations.numpy()
-    return np.stack([tr[:, model.tables.part_index(names[j])] for j in JOINTS], 1)
+    tables = BodyModel().tables
+    return load_joint_track(poses_file).positions[:, [tables.part_index(names[j]) for j in JOINTS]]
 
 
 def silhouettes(poses_file: Path, cameras) -> np.ndarray:
