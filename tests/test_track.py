@@ -219,6 +219,29 @@ def test_bihs_tracks_the_builtin_scene(scene, model, space):
     assert np.mean(errs) < 0.04
 
 
+@pytest.mark.parametrize("preset", ["bihs", "apf"])
+def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, space, preset):
+    """Stages with constant diffusion run all their layers in one numba call
+    (layer_kernels.anneal_layers); the one-layer-at-a-time path (torch resampling arithmetic
+    around the scoring kernel) is its oracle: the same random numbers give the same particle
+    sets and evaluation counts."""
+    from torchmocap.track.sampler import Sampler
+    from torchmocap.track.tracker import FrameScore
+    sc = read_scene(scene)
+    cfg = load_sampler(preset, space).scaled(0.25)
+    tr = Tracker(sc.cameras, model, space, cfg, sc.fps, sc.poses[0], seed=0)
+    obs = tr.renderer.observe(sc.foreground(3))
+    start = ParticleSet.uniform(space.from_full(sc.poses[2:3].double()).repeat(5, 1))
+    fused = FrameScore(tr, obs)
+    layered = FrameScore(tr, obs)
+    layered.fused_args = None                      # the sampler then runs layer by layer
+    sampler = Sampler(cfg, space, model.parents.tolist(), tr.sampler.sigma)
+    a = sampler.step(start, fused, torch.Generator().manual_seed(4))
+    b = sampler.step(start, layered, torch.Generator().manual_seed(4))
+    assert fused.evaluations == layered.evaluations == cfg.evaluations
+    assert torch.equal(a.x, b.x) and torch.equal(a.errors, b.errors) and torch.equal(a.log_w, b.log_w)
+
+
 def _interrupted_run(monkeypatch, scene, out, opts, at_call: int) -> None:
     """Run ``track`` with Ctrl-C arriving at the ``at_call``-th frame."""
     calls = {"n": 0}
@@ -379,6 +402,37 @@ def test_informed_tracking_learns_then_predicts(scene, tmp_path):
     assert inf.modes["informed"]["evaluations_per_frame"] < 0.3 * learn.modes["uninformed"]["evaluations_per_frame"]
     assert inf.errors["mean"] < 40
     assert "mode" in (tmp_path / "inf" / "stats.csv").read_text().splitlines()[0]
+
+
+def test_informed_frames_are_scored_at_the_informed_scale(scene, model, space):
+    """informed_scale: the reduced samplers of informed and still frames score against masks
+    resized to the scaled cameras (a pixel is set where at least half its area is), uninformed
+    frames at full resolution; a scale outside (0, 1] or one that leaves tiny images is refused."""
+    from torchmocap.track.tracker import _resize_masks
+    m = np.zeros((4, 6), bool)
+    m[0, 0] = m[0, 1] = True              # 2 of 4 pixels of block (0, 0)
+    m[2, 2] = True                        # 1 of 4 of block (1, 1)
+    m[2:4, 4:6] = True                    # all of block (1, 2)
+    assert _resize_masks([m], np.array([[3, 2]]))[0].tolist() == [[True, False, False], [False, False, True]]
+    sc = read_scene(scene)
+    sampler = load_sampler("bihs_fast", space)
+    for bad in (0.0, 1.5, 0.02):
+        with pytest.raises(InputError, match="scale"):
+            Tracker(sc.cameras, model, space, sampler, sc.fps, sc.poses[0], informed_scale=bad)
+    tr = Tracker(sc.cameras, model, space, sampler, sc.fps, sc.poses[0], informed_scale=0.5)
+    assert tr.coarse.sizes.tolist() == [[96, 72]] * 3
+    scored = []
+    original = tr.coarse.score_pose_args
+    tr.coarse.score_pose_args = lambda fk, obs, parts=None: scored.append(obs.bits_fb.shape) or original(fk, obs, parts)
+    tr.start(space.from_full(sc.poses[:1])[0])
+    tr.track(0, sc.foreground(0))
+    assert not scored                                        # no predictor: every frame uninformed
+    tr.coarse_modes = ("uninformed",)                        # as track --low-variance sets it
+    r = tr.track(1, sc.foreground(1))
+    assert scored and all(s[1] == 72 for s in scored)
+    assert r.evaluations == sampler.evaluations
+    e = float((model(r.pose[None]).translations[0] - sc.joints[1, :28]).norm(dim=-1).mean())
+    assert e < 0.03
 
 
 def test_informed_runs_resume_exactly(model, tmp_path, monkeypatch):

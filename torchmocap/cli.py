@@ -302,6 +302,11 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--low-variance", action="store_true",
                    help="track every frame with the low-variance sampler of informed frames, without "
                    "predictions (the thesis's control experiment)")
+    t.add_argument("--informed-scale", type=float, default=0.5,
+                   help="image scale (0-1] at which informed and still frames score their particles: their "
+                   "low-variance search starts from the graph's predictions and needs less detail, and a "
+                   "particle costs about half as much at 0.5 (default 0.5; 1 scores them at full "
+                   "resolution; not applied with the colour term)")
 
     lg = sub.add_parser("learn", help="build or extend a motion graph from tracked pose files",
                         description="Learn a spatio-temporal neighbourhood graph (thesis 6.1.1) from "
@@ -475,7 +480,8 @@ def main(argv: list[str] | None = None) -> int:
                                   appearance_refresh=args.appearance_refresh, colour_term=args.colour_term,
                                   proposal=args.proposal, proposal_informs=args.proposal_informs,
                                   person=args.person, exclude=tuple(args.exclude),
-                                  match_radius=args.match_radius, joint_motion=not args.successor_poses)
+                                  match_radius=args.match_radius, joint_motion=not args.successor_poses,
+                                  informed_scale=args.informed_scale)
             print(f"tracked {s.frames} frames into {s.out}"
                   + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
                   + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "

@@ -117,13 +117,25 @@ class SilhouetteRenderer:
         """The image ellipses (:class:`~.conics.Conics`) of the posed bodies."""
         return self._conics(kin, self._ellipsoids(parts))
 
+    def _frame_args(self, obs: ForegroundObservation) -> tuple:
+        """The score kernels' arguments after the poses' and before the outputs."""
+        return (self.matrices.KR, self.matrices.Kt, self.sizes, self.near, obs.bits_fb, obs.bits_b,
+                obs.blocking is not None, obs.n_foreground)
+
     def _run_score_kernel(self, kernel, pose_args: tuple, n: int, obs: ForegroundObservation) -> ShapeScores:
         """Run a numba score kernel whose arguments start with ``pose_args`` for n particles."""
         err, proj, ovl = (np.empty((n, len(self.cameras)), np.int64) for _ in range(3))
-        kernel(*pose_args, self.matrices.KR, self.matrices.Kt, self.sizes, self.near, obs.bits_fb,
-               obs.bits_b, obs.blocking is not None, obs.n_foreground, err, proj, ovl,
-               kernels.block_size(n))
+        kernel(*pose_args, *self._frame_args(obs), err, proj, ovl, kernels.block_size(n))
         return ShapeScores(torch.from_numpy(err), torch.from_numpy(proj), torch.from_numpy(ovl))
+
+    def score_pose_args(self, fk: FastKinematics, obs: ForegroundObservation, parts=None) -> tuple:
+        """The arguments of :func:`~.kernels.score_poses_kernel` between the poses and the
+        outputs, for numba code that scores poses itself (the fused annealing layers of
+        :func:`torchmocap.track.layer_kernels.anneal_layers`); numba backend only."""
+        if self.backend != "numba":
+            raise InputError(f"the fused scoring path needs the numba backend, not {self.backend!r}")
+        self._check_obs(obs)
+        return (fk.kernel_args(), *self._ellipsoid_args(parts), *self._frame_args(obs))
 
     def score(self, kin: Kinematics, obs: ForegroundObservation, parts=None) -> ShapeScores:
         """Shape errors of the N posed bodies in ``kin`` against ``obs``."""

@@ -1,13 +1,16 @@
-"""Fast CPU kernels (numba) for the particle arithmetic of one annealing layer.
+"""Fast CPU kernels (numba) for the particle arithmetic of annealing layers.
 
 A BIHS frame runs about 130 annealing layers, most of them over a few dozen particles, so the
 per-operation overhead of small torch tensors used to cost about a third of the frame.  These
-two kernels do each layer's bookkeeping in one call each:
+kernels do each layer's bookkeeping in one call each:
 
 - :func:`propagate`: systematic resampling of the previous set, Gaussian diffusion of the
   stage's parameters with noise drawn by the caller, elitism and clamping to the joint limits
   (pelvis rotations wrapped);
-- :func:`power_log_weights`: errors -> eqs 4.27 and 4.29 -> normalised log weights.
+- :func:`power_log_weights`: errors -> eqs 4.27 and 4.29 -> normalised log weights;
+- :func:`anneal_layers`: all layers of one stage with constant diffusion in one call, scoring
+  through the fused silhouette kernel (:func:`torchmocap.render.kernels.score_poses_kernel`),
+  so a stage costs one Python call instead of a few per layer.
 
 They compute what :func:`~.particles.systematic_resample`, :func:`~torchmocap.body.rotations.
 wrap_angle`, :meth:`~torchmocap.body.pose.PoseSpace.clamp` and
@@ -20,6 +23,8 @@ import math
 
 import numba as nb
 import numpy as np
+
+from ..render.kernels import score_poses_kernel
 
 
 @nb.njit(cache=True)
@@ -102,4 +107,59 @@ def power_log_weights(errors, beta, out):  # pragma: no cover - compiled
     norm = m + math.log(s)
     for i in range(n):
         out[i] -= norm
+    return True
+
+
+@nb.njit(cache=True)
+def anneal_layers(x_prev, log_w_prev, err_prev, u0, noise, cols, scale, elitist, lo, hi, wrap, beta,
+                  fk, parts, cl, rad, KR, Kt, sizes, near, bits_fb, bits_b, has_block, n_fg, block,
+                  x_out, err_out, log_w_out):  # pragma: no cover - compiled
+    """M annealing layers of one stage: per layer :func:`propagate` (resample, diffuse, elitism,
+    clamp), the shape error of every particle (forward kinematics and silhouette XOR summed
+    over cameras) and :func:`power_log_weights`; the same arithmetic, layer by layer, as the
+    sampler's one-layer path.
+
+    Args:
+        x_prev, log_w_prev, err_prev: ``(N0, D)``, ``(N0,)``, ``(N0,)`` float64 incoming set.
+        u0: ``(M,)`` resampling offsets; noise: ``(M, n, d)`` standard normal draws; scale:
+            ``(M, d)`` diffusion stds per layer; cols: ``(d,)`` int64 diffused parameters.
+        elitist: copy the lowest-error particle of each layer's input set undisturbed.
+        lo, hi, wrap: joint limits and wrapped parameters (see :func:`propagate`); beta: eq 4.29.
+        fk ... n_fg, block: the arguments of :func:`score_poses_kernel` between the poses and
+            its outputs, and its block size.
+        x_out, err_out, log_w_out: ``(n, D)``, ``(n,)``, ``(n,)`` float64, the final layer's set.
+
+    Returns False (outputs unspecified) if an error is not finite.
+    """
+    M = u0.shape[0]
+    n = noise.shape[1]
+    D = x_prev.shape[1]
+    C = KR.shape[0]
+    xf = np.empty((n, D), np.float32)
+    e_cam = np.empty((n, C), np.int64)
+    proj = np.empty((n, C), np.int64)
+    ovl = np.empty((n, C), np.int64)
+    x_cur, w_cur, e_cur = x_prev, log_w_prev, err_prev
+    for k in range(M):
+        elite = np.argmin(e_cur) if elitist else -1
+        x = np.empty((n, D))
+        propagate(x_cur, w_cur, u0[k], noise[k], cols, scale[k], elite, lo, hi, wrap, x)
+        for i in range(n):
+            for a in range(D):
+                xf[i, a] = np.float32(x[i, a])
+        score_poses_kernel(xf, fk, parts, cl, rad, KR, Kt, sizes, near, bits_fb, bits_b, has_block,
+                           n_fg, e_cam, proj, ovl, block)
+        e = np.empty(n)
+        for i in range(n):
+            t = 0
+            for c in range(C):
+                t += e_cam[i, c]
+            e[i] = np.float64(t)
+        w = np.empty(n)
+        if not power_log_weights(e, beta, w):
+            return False
+        x_cur, w_cur, e_cur = x, w, e
+    x_out[:] = x_cur
+    err_out[:] = e_cur
+    log_w_out[:] = w_cur
     return True

@@ -17,6 +17,7 @@ import torch
 
 from ..body.pose import PoseSpace
 from ..errors import InputError
+from ..render import kernels
 from . import layer_kernels
 from .config import MIN_PARTICLES, AnnealStage, BranchStage, SamplerConfig
 from .particles import ParticleSet, gaussian_noise, weighted_covariance
@@ -25,7 +26,10 @@ from .particles import ParticleSet, gaussian_noise, weighted_covariance
 #: errors may be relative to the batch it scores (the colour term, eq 5.4) says so with an
 #: attribute ``batch_relative = True``; it is then also told the parameters the stage
 #: estimates (``score(x, parts, params)``), and merged branches are scored again together
-#: with ``params = ()``, which must give errors that compare across batches.
+#: with ``params = ()``, which must give errors that compare across batches.  A score function
+#: that is the plain shape error may also offer ``fused_args(parts)``, the scoring arguments of
+#: :func:`.layer_kernels.anneal_layers` (None where it cannot), and ``count(n)``, told of the n
+#: evaluations made there; stages with constant diffusion then run all their layers in one call.
 ScoreFn = Callable[[torch.Tensor, "tuple[int, ...] | None"], torch.Tensor]
 
 
@@ -132,6 +136,11 @@ class Sampler:
         if cfg.adaptive:
             shrink = r ** (1.0 / M)                                           # eq 4.42
         d = len(stage.params)
+        fused = getattr(score, "fused_args", None)
+        if fused is not None and not cfg.adaptive and cfg.diffusion == "constant":
+            args = fused(parts)
+            if args is not None:
+                return self._anneal_fused(cur, cols, sig, shrink, M, N, args, score, generator)
         for k in range(M):
             n = N
             cov = None
@@ -163,3 +172,24 @@ class Sampler:
             cur = self.weigh(x, score(xs, parts, stage.params) if getattr(score, "batch_relative", False)
                              else score(xs, parts))
         return cur
+
+    def _anneal_fused(self, cur: ParticleSet, cols, sig, shrink, M, N, args, score, generator) -> ParticleSet:
+        """:meth:`_anneal` with constant diffusion in one :func:`.layer_kernels.anneal_layers`
+        call; the random numbers are drawn in the same order, so the sets are the same."""
+        d = len(cols)
+        u0, noise, scale = np.empty(M), np.empty((M, N, d)), np.empty((M, d))
+        for k in range(M):
+            u0[k] = float(torch.rand(1, generator=generator, dtype=torch.float64))
+            noise[k] = torch.randn(N, d, generator=generator, dtype=torch.float64).numpy()
+            scale[k] = (sig * shrink ** k).numpy()
+        D = self.space.dim
+        x, e, log_w = np.empty((N, D)), np.empty(N), np.empty(N)
+        ok = layer_kernels.anneal_layers(
+            np.ascontiguousarray(cur.x.double().numpy()), np.ascontiguousarray(cur.log_w.double().numpy()),
+            np.ascontiguousarray(cur.errors.double().numpy()), u0, noise, cols, scale,
+            bool(self.config.elitist), self.lower, self.upper, self.wrap_np, float(self.config.beta),
+            *args, kernels.block_size(N), x, e, log_w)
+        score.count(M * N)
+        if not ok:
+            raise InputError("shape errors must be finite")
+        return ParticleSet(torch.from_numpy(x), torch.from_numpy(e), torch.from_numpy(log_w))

@@ -62,6 +62,44 @@ class FrameResult:
         return self.shape_error / max(self.foreground, 1)
 
 
+class FrameScore:
+    """The score function of one frame's sampler steps (see :data:`.sampler.ScoreFn`): the
+    tracker's shape error e_s, combined with the appearance weight (eqs 5.1-5.4) where the
+    ``colour`` term applies; counts the particle evaluations.  Without the colour term it offers
+    the fused annealing path (numba backend)."""
+
+    def __init__(self, tracker: "Tracker", obs, colour=None, renderer=None):
+        self.tracker = tracker
+        self.renderer = renderer or tracker.renderer
+        self.obs = obs
+        self.colour = colour
+        self.batch_relative = colour is not None     # errors relative to their batch (eq 5.4)
+        self.evaluations = 0
+
+    def __call__(self, x: torch.Tensor, parts, params=None) -> torch.Tensor:
+        self.evaluations += x.shape[0]
+        e = self.renderer.score_poses(x, self.tracker.fk, self.obs, parts).total.double()
+        if self.colour is not None and self.colour.applies(parts, params):
+            e = self.colour.combine(e, self.colour.errors(x))
+        return e
+
+    def fused_args(self, parts) -> tuple | None:
+        if self.colour is not None or self.renderer.backend != "numba":
+            return None
+        return self.renderer.score_pose_args(self.tracker.fk, self.obs, parts)
+
+    def count(self, n: int) -> None:
+        self.evaluations += int(n)
+
+
+def _resize_masks(masks, sizes) -> list[np.ndarray]:
+    """Boolean masks resized to ``sizes (C, 2)`` (width, height): a pixel is set where at least
+    half of the area it covers is."""
+    import cv2
+    return [cv2.resize(np.asarray(m, np.float32), (int(w), int(h)), interpolation=cv2.INTER_AREA) >= 0.5
+            for m, (w, h) in zip(masks, sizes)]
+
+
 def frame_generator(seed: int, frame: int) -> torch.Generator:
     """The random generator of one frame (independent of how the run was split up)."""
     return torch.Generator().manual_seed(int(seed) * 1_000_003 + int(frame))
@@ -84,11 +122,16 @@ class Tracker:
             its particles and variance, frames whose motion the graph knows start from its
             predictions and run it with a quarter of the particles and variance and 0.4 x the
             first stage's layers (the thesis's 200 particles and 4 layers for 800 and 10).
+        informed_scale: image scale (0 < s <= 1) at which the reduced samplers of informed and
+            still frames score their particles: the masks are resized (a pixel is foreground
+            where at least half its area is) and the cameras scaled.  At 0.5 a particle costs
+            about half as much to score; the predictions and the reported shape error are
+            scored at full resolution.  Not applied with the colour term.
     """
 
     def __init__(self, cameras: list[Camera], model: BodyModel, space: PoseSpace, sampler: SamplerConfig,
                  fps: float, template: torch.Tensor, *, scale: float = 1.0, seed: int = 0,
-                 backend: str = "numba", predictor=None):
+                 backend: str = "numba", predictor=None, informed_scale: float = 1.0):
         self.model = model
         self.space = space
         self.template = template.detach().double().clone()
@@ -103,6 +146,14 @@ class Tracker:
                          "informed": Sampler(sampler.scaled(*LOW_VARIANCE), space, parents, sigma),
                          "still": Sampler(sampler.scaled(*STILL), space, parents, sigma)}
         self._previous_fg = None
+        if not 0.0 < informed_scale <= 1.0:
+            raise InputError(f"the informed frames' image scale must be in (0, 1], got {informed_scale}")
+        self.coarse = None if informed_scale == 1.0 else SilhouetteRenderer(
+            [c.scaled(informed_scale) for c in cameras], ell, backend=backend)
+        if self.coarse is not None and (self.coarse.sizes < 8).any():
+            raise InputError(f"informed scale {informed_scale} leaves images of {self.coarse.sizes.tolist()} "
+                             "pixels; use a larger scale")
+        self.coarse_modes = ("informed", "still")    # the modes scored at informed_scale
         self.colour = None             # an environment.ColourTerm: the appearance weight (eqs 5.1-5.4)
         self.proposal = None           # a motion.proposal.NeuralProposal: candidates beside the graph's
         self.proposal_informs = False  # whether its candidates alone make a frame informed
@@ -161,29 +212,28 @@ class Tracker:
             if colour is not None:
                 colour.prepare(images, blocking)
 
-            def score(x, parts, params=None):
-                nonlocal evaluations
-                evaluations += x.shape[0]
-                e = self.score(x, obs, parts)
-                if colour is not None and colour.applies(parts, params):
-                    e = colour.combine(e, colour.errors(x))
-                return e
-            score.batch_relative = colour is not None     # errors relative to their batch (eq 5.4)
-
+            score = FrameScore(self, obs, colour)
             if self.hypotheses is not None:
                 # one sampler step from each hypothesis; keep the set whose best pose fits best
                 sets = [self.sampler.step(ParticleSet.uniform(h[None].clone()), score, gen)
                         for h in self.hypotheses]
                 fits = [float(self.score(self.sampler.estimate(p)[None], obs)[0]) for p in sets]   # by shape
-                evaluations += len(sets)
+                score.count(len(sets))
                 self.particles = sets[int(np.argmin(fits))]
                 self.hypotheses = None
             elif self.predictor is not None:
                 mode, winner = self._inform(foreground, score)
             sampler = self.samplers[mode]
+            step_score = score
+            if mode in self.coarse_modes and self.coarse is not None and colour is None:
+                step_score = FrameScore(self, self.coarse.observe(_resize_masks(foreground, self.coarse.sizes),
+                                                                  None if blocking is None else
+                                                                  _resize_masks(blocking, self.coarse.sizes)),
+                                        renderer=self.coarse)
             for _ in range(max(1, refine)):
-                self.particles = sampler.step(self.particles, score, gen)
+                self.particles = sampler.step(self.particles, step_score, gen)
             self.last = sampler.estimate(self.particles)
+            evaluations = score.evaluations + (step_score.evaluations if step_score is not score else 0)
         reduced = self.last.clone()
         pose = self.space.to_full(reduced[None], self.template)[0]
         if self.predictor is not None:
