@@ -404,10 +404,10 @@ def test_informed_tracking_learns_then_predicts(scene, tmp_path):
     assert "mode" in (tmp_path / "inf" / "stats.csv").read_text().splitlines()[0]
 
 
-def test_informed_frames_are_scored_at_the_informed_scale(scene, model, space):
-    """informed_scale: the reduced samplers of informed and still frames score against masks
-    resized to the scaled cameras (a pixel is set where at least half its area is), uninformed
-    frames at full resolution; a scale outside (0, 1] or one that leaves tiny images is refused."""
+def test_each_mode_scores_at_its_image_scale(scene, model, space):
+    """score_scale / informed_scale: a mode's sampler scores against masks resized to the scaled
+    cameras (a pixel is set where at least half its area is); a scale outside (0, 1] or one that
+    leaves tiny images is refused."""
     from torchmocap.track.tracker import _resize_masks
     m = np.zeros((4, 6), bool)
     m[0, 0] = m[0, 1] = True              # 2 of 4 pixels of block (0, 0)
@@ -420,14 +420,15 @@ def test_informed_frames_are_scored_at_the_informed_scale(scene, model, space):
         with pytest.raises(InputError, match="scale"):
             Tracker(sc.cameras, model, space, sampler, sc.fps, sc.poses[0], informed_scale=bad)
     tr = Tracker(sc.cameras, model, space, sampler, sc.fps, sc.poses[0], informed_scale=0.5)
-    assert tr.coarse.sizes.tolist() == [[96, 72]] * 3
+    half = tr._scaled[0.5]
+    assert half.sizes.tolist() == [[96, 72]] * 3
     scored = []
-    original = tr.coarse.score_pose_args
-    tr.coarse.score_pose_args = lambda fk, obs, parts=None: scored.append(obs.bits_fb.shape) or original(fk, obs, parts)
+    original = half.score_pose_args
+    half.score_pose_args = lambda fk, obs, parts=None: scored.append(obs.bits_fb.shape) or original(fk, obs, parts)
     tr.start(space.from_full(sc.poses[:1])[0])
     tr.track(0, sc.foreground(0))
-    assert not scored                                        # no predictor: every frame uninformed
-    tr.coarse_modes = ("uninformed",)                        # as track --low-variance sets it
+    assert not scored                                        # no predictor: every frame uninformed, full scale
+    tr.scales["uninformed"] = 0.5                            # as track --low-variance sets it
     r = tr.track(1, sc.foreground(1))
     assert scored and all(s[1] == 72 for s in scored)
     assert r.evaluations == sampler.evaluations

@@ -302,11 +302,14 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--low-variance", action="store_true",
                    help="track every frame with the low-variance sampler of informed frames, without "
                    "predictions (the thesis's control experiment)")
+    t.add_argument("--score-scale", type=float, default=1.0,
+                   help="image scale (0-1] at which uninformed frames score their particles: the masks are "
+                   "resized and the cameras scaled; a particle costs about half as much at 0.5 (default 1, "
+                   "the masks' resolution; not applied with the colour term)")
     t.add_argument("--informed-scale", type=float, default=0.5,
-                   help="image scale (0-1] at which informed and still frames score their particles: their "
-                   "low-variance search starts from the graph's predictions and needs less detail, and a "
-                   "particle costs about half as much at 0.5 (default 0.5; 1 scores them at full "
-                   "resolution; not applied with the colour term)")
+                   help="the same for informed and still frames (and every frame of --low-variance), whose "
+                   "low-variance search starts from the graph's predictions (default 0.5; see the README "
+                   "for what each scale costs in accuracy)")
 
     lg = sub.add_parser("learn", help="build or extend a motion graph from tracked pose files",
                         description="Learn a spatio-temporal neighbourhood graph (thesis 6.1.1) from "
@@ -481,7 +484,7 @@ def main(argv: list[str] | None = None) -> int:
                                   proposal=args.proposal, proposal_informs=args.proposal_informs,
                                   person=args.person, exclude=tuple(args.exclude),
                                   match_radius=args.match_radius, joint_motion=not args.successor_poses,
-                                  informed_scale=args.informed_scale)
+                                  score_scale=args.score_scale, informed_scale=args.informed_scale)
             print(f"tracked {s.frames} frames into {s.out}"
                   + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
                   + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "

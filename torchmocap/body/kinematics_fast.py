@@ -5,6 +5,15 @@ reduced -> full pose (:class:`~.pose.PoseSpace`), the Euler matrices, the permut
 kinematic chain per pose, in float32, parallel over poses.  Rotations of parts whose three
 angles are constant for the d.o.f. set are precomputed once.  numba is used because torch's
 per-op overhead dominates at 28 joints (NOTES §4: ~0.1 M poses/s level-by-level in torch).
+
+No ``fastmath``: with it, LLVM was free to contract and reorder the float32 arithmetic
+differently when the kernel was freshly compiled and when it was loaded from numba's cache, so
+the first run after a clean checkout could draw a silhouette pixel differently from later runs
+(seen on CMU 13_30: one particle in 800, one pixel), and the particle filter turned that into a
+different track (14.2 against 16.0 mm over 200 frames).  IEEE arithmetic in source order makes
+every run of a seed give the same poses.  FK alone: 1.39-1.44 M poses/s for the tracking set
+against 1.64 M with fastmath (one run each on this VM); the fused scoring path, where FK is a
+small share, kept its throughput (181,000 evaluations/s at 384x288).
 """
 from __future__ import annotations
 
@@ -17,7 +26,7 @@ from .kinematics import BodyModel, Kinematics
 from .pose import PoseSpace
 
 
-@nb.njit(fastmath=True, cache=True)
+@nb.njit(cache=True)
 def fk_pose(x, n, src, coef, offs, template, base, P1, P2, const_rot, W, parents, off,
             R_out, t_out, Rl):  # pragma: no cover - compiled
     """Part frames of pose ``x[n]`` into ``R_out (J, 3, 3)`` and ``t_out (J, 3)``; ``Rl`` is a

@@ -142,12 +142,15 @@ class MotionPredictor:
         return out
 
     # -- learning ---------------------------------------------------------------------------
-    def observe(self, frame: int, estimate: torch.Tensor, mode: str, winner: int | None = None) -> None:
+    def observe(self, frame: int, estimate: torch.Tensor, mode: str, winner: int | None = None,
+                joints: np.ndarray | None = None) -> None:
         """Record the frame's estimate ``(87,)`` and how it was tracked (one of :data:`MODES`);
-        ``winner``: the vertex whose prediction won an informed frame."""
+        ``winner``: the vertex whose prediction won an informed frame; ``joints``: ``(J, 3)``
+        the estimate's part origins where the caller has them (the tracker's float32 forward
+        kinematics, within 1e-6 m of the model's), else they are computed."""
         if mode not in MODES:
             raise InputError(f"unknown tracking mode {mode!r}")
-        joints = self._joints(estimate)
+        joints = self._joints(estimate) if joints is None else np.asarray(joints, np.float64)
         moved = self._history.push(joints)
         if mode == "informed":
             self._winner = winner

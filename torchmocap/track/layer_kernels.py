@@ -10,7 +10,9 @@ kernels do each layer's bookkeeping in one call each:
 - :func:`power_log_weights`: errors -> eqs 4.27 and 4.29 -> normalised log weights;
 - :func:`anneal_layers`: all layers of one stage with constant diffusion in one call, scoring
   through the fused silhouette kernel (:func:`torchmocap.render.kernels.score_poses_kernel`),
-  so a stage costs one Python call instead of a few per layer.
+  so a stage costs one Python call instead of a few per layer;
+- :func:`anneal_branches`: every stage of every branch of a branch stage (BIHS's partitioning
+  schemes, about 20 stages) in one call.
 
 They compute what :func:`~.particles.systematic_resample`, :func:`~torchmocap.body.rotations.
 wrap_angle`, :meth:`~torchmocap.body.pose.PoseSpace.clamp` and
@@ -162,4 +164,59 @@ def anneal_layers(x_prev, log_w_prev, err_prev, u0, noise, cols, scale, elitist,
     x_out[:] = x_cur
     err_out[:] = e_cur
     log_w_out[:] = w_cur
+    return True
+
+
+#: columns of the per-stage rows of :func:`anneal_branches`'s plan
+PLAN_COLUMNS = ("branch", "layers", "particles", "col", "dims", "scale", "noise", "u0", "ellipsoid",
+                "ellipsoids", "block")
+
+
+@nb.njit(cache=True)
+def anneal_branches(x_in, log_w_in, err_in, plan, cols, scales, u0, noise, parts, cl, rad, elitist, lo, hi,
+                    wrap, beta, fk, KR, Kt, sizes, near, bits_fb, bits_b, has_block, n_fg,
+                    x_out, err_out, log_w_out):  # pragma: no cover - compiled
+    """The stages of a branch stage, each as :func:`anneal_layers`: every branch starts from the
+    incoming set and runs its stages in turn; the branches' final sets are written one after
+    the other (not re-weighted together).
+
+    Args:
+        x_in, log_w_in, err_in: the incoming set, as in :func:`anneal_layers`.
+        plan: ``(S, 11)`` int64, one row per stage in run order (a branch's stages consecutive),
+            columns :data:`PLAN_COLUMNS`: its branch, layers M, particles N, the offsets of its
+            d columns in ``cols``, of its M*d stds in ``scales``, of its M*N*d draws in
+            ``noise``, of its M offsets in ``u0``, of its E ellipsoids in ``parts``/``cl``/
+            ``rad``, and the scoring block size.
+        cols, scales, u0, noise: the stages' values, flat, at the plan's offsets.
+        parts, cl, rad: ``(E_all,)``, ``(E_all, 3)``, ``(E_all, 3)`` the stages' render sets.
+        elitist ... n_fg: as in :func:`anneal_layers` (fk and the frame's arrays).
+        x_out, err_out, log_w_out: the merged final sets, ``(sum N_final, D)`` etc.
+
+    Returns False if an error is not finite.
+    """
+    S = plan.shape[0]
+    D = x_in.shape[1]
+    row = 0
+    x_cur, w_cur, e_cur = x_in, log_w_in, err_in
+    for s in range(S):
+        b, M, N, c0, d, s0, n0, v0, e0, E, block = (plan[s, 0], plan[s, 1], plan[s, 2], plan[s, 3], plan[s, 4],
+                                                      plan[s, 5], plan[s, 6], plan[s, 7], plan[s, 8], plan[s, 9],
+                                                      plan[s, 10])
+        if s == 0 or plan[s - 1, 0] != b:
+            x_cur, w_cur, e_cur = x_in, log_w_in, err_in
+        x = np.empty((N, D))
+        e = np.empty(N)
+        w = np.empty(N)
+        ok = anneal_layers(x_cur, w_cur, e_cur, u0[v0:v0 + M], noise[n0:n0 + M * N * d].reshape((M, N, d)),
+                           cols[c0:c0 + d], scales[s0:s0 + M * d].reshape((M, d)), elitist, lo, hi, wrap, beta,
+                           fk, parts[e0:e0 + E], cl[e0:e0 + E], rad[e0:e0 + E], KR, Kt, sizes, near, bits_fb,
+                           bits_b, has_block, n_fg, block, x, e, w)
+        if not ok:
+            return False
+        x_cur, w_cur, e_cur = x, w, e
+        if s == S - 1 or plan[s + 1, 0] != b:
+            x_out[row:row + N] = x
+            err_out[row:row + N] = e
+            log_w_out[row:row + N] = w
+            row += N
     return True

@@ -69,9 +69,9 @@ class TrackOptions:
     informed (without a graph: every moving frame).  person: in a scene of several people, whose
     ground truth initialises and scores the run (the others are, to this run, dynamic objects);
     exclude: finished tracks of the other people, whose silhouettes are removed and blocked
-    (:class:`.environment.OtherPeople`).  informed_scale: image scale at which informed and
-    still frames (and every frame of the low_variance control) score their particles
-    (:class:`.tracker.Tracker`).
+    (:class:`.environment.OtherPeople`).  score_scale, informed_scale: image scales at which
+    uninformed frames and informed and still frames (and every frame of the low_variance
+    control) score their particles (:class:`.tracker.Tracker`).
     """
 
     preset: str = "bihs"
@@ -93,6 +93,7 @@ class TrackOptions:
     learn: bool = False
     low_variance: bool = False
     match_radius: float | None = None
+    score_scale: float = 1.0
     informed_scale: float = 0.5
     joint_motion: bool = True
     ignore_blocking: bool = False
@@ -231,9 +232,10 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
                                                                    {"match_radius": opts.match_radius}),
                                                                 joint_motion=opts.joint_motion))
     tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
-                      backend=opts.backend, predictor=predictor, informed_scale=opts.informed_scale)
+                      backend=opts.backend, predictor=predictor, score_scale=opts.score_scale,
+                      informed_scale=opts.informed_scale)
     if opts.low_variance:          # the control searches every frame as informed frames are searched
-        tracker.coarse_modes = ("uninformed",)
+        tracker.scales["uninformed"] = opts.informed_scale
     if opts.proposal:
         from ..motion.proposal import NeuralProposal
         tracker.proposal = NeuralProposal(opts.proposal, model, space, template)

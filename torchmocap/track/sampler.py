@@ -83,6 +83,7 @@ class Sampler:
         self.wrap_np = self.wrap.numpy().astype(np.bool_)
         self.lower = space.lower.double().numpy().copy()
         self.upper = space.upper.double().numpy().copy()
+        self._plans: dict[int, tuple] = {}
 
     def step(self, prev: ParticleSet, score: ScoreFn, generator: torch.Generator) -> ParticleSet:
         """Particle set of the new frame from the previous frame's set."""
@@ -103,6 +104,11 @@ class Sampler:
         return final.best()
 
     def _branches(self, cur, stage: BranchStage, estimated, score, generator):
+        fused = getattr(score, "fused_args", None)
+        if fused is not None and not self.config.adaptive and self.config.diffusion == "constant":
+            out = self._branches_fused(cur, stage, estimated, score, generator)
+            if out is not None:
+                return out
         outs = []
         for branch in stage.branches:
             b_cur, b_est = cur, estimated
@@ -124,23 +130,34 @@ class Sampler:
             raise InputError("shape errors must be finite")
         return ParticleSet(torch.from_numpy(x), errors.double(), torch.from_numpy(log_w))
 
+    def _plan(self, stage: AnnealStage) -> tuple:
+        """A stage's constants, computed once: ``(idx, cols, sig, shrink, scales)`` with
+        ``scales (M, d)`` the constant diffusion's stds per layer."""
+        plan = self._plans.get(id(stage))            # stages live as long as the config holds them
+        if plan is None:
+            cfg = self.config
+            idx = torch.tensor(stage.params)
+            sig = self.sigma[idx] * stage.std
+            M, r = stage.layers, cfg.final_std_ratio
+            shrink = r ** (1.0 / (M - 1)) if M > 1 else 1.0
+            if cfg.adaptive:
+                shrink = r ** (1.0 / M)                                       # eq 4.42
+            scales = np.stack([(sig * shrink ** k).numpy() for k in range(M)])
+            plan = self._plans[id(stage)] = (idx, idx.numpy().astype(np.int64), sig, shrink, scales)
+        return plan
+
     def _anneal(self, cur: ParticleSet, stage: AnnealStage, estimated, score, generator) -> ParticleSet:
         cfg = self.config
-        idx = torch.tensor(stage.params)
-        cols = idx.numpy().astype(np.int64)
-        sig = self.sigma[idx] * stage.std
+        idx, cols, sig, shrink, scales = self._plan(stage)
         parts = self.render_sets(estimated | set(stage.params))
         M, N = stage.layers, stage.particles
         r = cfg.final_std_ratio
-        shrink = r ** (1.0 / (M - 1)) if M > 1 else 1.0
-        if cfg.adaptive:
-            shrink = r ** (1.0 / M)                                           # eq 4.42
         d = len(stage.params)
         fused = getattr(score, "fused_args", None)
         if fused is not None and not cfg.adaptive and cfg.diffusion == "constant":
             args = fused(parts)
             if args is not None:
-                return self._anneal_fused(cur, cols, sig, shrink, M, N, args, score, generator)
+                return self._anneal_fused(cur, cols, scales, N, args, score, generator)
         for k in range(M):
             n = N
             cov = None
@@ -173,23 +190,68 @@ class Sampler:
                              else score(xs, parts))
         return cur
 
-    def _anneal_fused(self, cur: ParticleSet, cols, sig, shrink, M, N, args, score, generator) -> ParticleSet:
+    def _anneal_fused(self, cur: ParticleSet, cols, scales, N, args, score, generator) -> ParticleSet:
         """:meth:`_anneal` with constant diffusion in one :func:`.layer_kernels.anneal_layers`
         call; the random numbers are drawn in the same order, so the sets are the same."""
-        d = len(cols)
-        u0, noise, scale = np.empty(M), np.empty((M, N, d)), np.empty((M, d))
+        M, d = scales.shape
+        u0, noise = np.empty(M), np.empty((M, N, d))
         for k in range(M):
             u0[k] = float(torch.rand(1, generator=generator, dtype=torch.float64))
             noise[k] = torch.randn(N, d, generator=generator, dtype=torch.float64).numpy()
-            scale[k] = (sig * shrink ** k).numpy()
         D = self.space.dim
         x, e, log_w = np.empty((N, D)), np.empty(N), np.empty(N)
         ok = layer_kernels.anneal_layers(
             np.ascontiguousarray(cur.x.double().numpy()), np.ascontiguousarray(cur.log_w.double().numpy()),
-            np.ascontiguousarray(cur.errors.double().numpy()), u0, noise, cols, scale,
+            np.ascontiguousarray(cur.errors.double().numpy()), u0, noise, cols, scales,
             bool(self.config.elitist), self.lower, self.upper, self.wrap_np, float(self.config.beta),
             *args, kernels.block_size(N), x, e, log_w)
         score.count(M * N)
         if not ok:
             raise InputError("shape errors must be finite")
         return ParticleSet(torch.from_numpy(x), torch.from_numpy(e), torch.from_numpy(log_w))
+
+    def _branches_fused(self, cur: ParticleSet, stage: BranchStage, estimated, score, generator):
+        """:meth:`_branches` in one :func:`.layer_kernels.anneal_branches` call (constant
+        diffusion, a score function that offers ``fused_args``), drawing the random numbers in
+        the order the stage-by-stage path draws them; None where a stage cannot be fused."""
+        runs, est = [], estimated               # (branch, stage, its render set) in run order
+        for b, branch in enumerate(stage.branches):
+            est = estimated
+            for s in branch:
+                runs.append((b, s, self.render_sets(est | set(s.params))))
+                est = est | set(s.estimates)
+        args = [score.fused_args(parts) for _, _, parts in runs]
+        if any(a is None for a in args):
+            return None
+        plan = np.empty((len(runs), len(layer_kernels.PLAN_COLUMNS)), np.int64)
+        cols, scales, u0, noise, parts, cl, rad = [], [], [], [], [], [], []
+        offs = np.zeros(5, np.int64)                 # cols, scales, noise, u0, ellipsoids
+        n_out = 0
+        for i, ((b, s, _), a) in enumerate(zip(runs, args)):
+            _, c, _, _, sc = self._plan(s)
+            M, N, d, E = s.layers, s.particles, len(c), len(a[1])
+            plan[i] = (b, M, N, offs[0], d, offs[1], offs[2], offs[3], offs[4], E, kernels.block_size(N))
+            offs += (d, M * d, M * N * d, M, E)
+            cols.append(c)
+            scales.append(sc.reshape(-1))
+            for _ in range(M):
+                u0.append(float(torch.rand(1, generator=generator, dtype=torch.float64)))
+                noise.append(torch.randn(N, d, generator=generator, dtype=torch.float64).numpy().reshape(-1))
+            parts.append(a[1])
+            cl.append(a[2])
+            rad.append(a[3])
+            if i == len(runs) - 1 or runs[i + 1][0] != b:
+                n_out += N
+        fk, frame = args[0][0], args[0][4:]
+        D = self.space.dim
+        x, e, log_w = np.empty((n_out, D)), np.empty(n_out), np.empty(n_out)
+        ok = layer_kernels.anneal_branches(
+            np.ascontiguousarray(cur.x.double().numpy()), np.ascontiguousarray(cur.log_w.double().numpy()),
+            np.ascontiguousarray(cur.errors.double().numpy()), plan, np.concatenate(cols), np.concatenate(scales),
+            np.array(u0), np.concatenate(noise), np.concatenate(parts), np.concatenate(cl), np.concatenate(rad),
+            bool(self.config.elitist), self.lower, self.upper, self.wrap_np, float(self.config.beta), fk, *frame,
+            x, e, log_w)
+        if not ok:
+            raise InputError("shape errors must be finite")
+        score.count(int((plan[:, 1] * plan[:, 2]).sum()))
+        return self.weigh(x, torch.from_numpy(e)), est

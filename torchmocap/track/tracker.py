@@ -122,16 +122,17 @@ class Tracker:
             its particles and variance, frames whose motion the graph knows start from its
             predictions and run it with a quarter of the particles and variance and 0.4 x the
             first stage's layers (the thesis's 200 particles and 4 layers for 800 and 10).
-        informed_scale: image scale (0 < s <= 1) at which the reduced samplers of informed and
-            still frames score their particles: the masks are resized (a pixel is foreground
-            where at least half its area is) and the cameras scaled.  At 0.5 a particle costs
-            about half as much to score; the predictions and the reported shape error are
-            scored at full resolution.  Not applied with the colour term.
+        score_scale, informed_scale: image scales (0 < s <= 1) at which the sampler of
+            uninformed frames and the reduced samplers of informed and still frames score their
+            particles: the masks are resized (a pixel is foreground where at least half its
+            area is) and the cameras scaled.  At 0.5 a particle costs about half as much to
+            score.  The graph's predictions and the reported shape error are scored at full
+            resolution.  Not applied with the colour term.
     """
 
     def __init__(self, cameras: list[Camera], model: BodyModel, space: PoseSpace, sampler: SamplerConfig,
                  fps: float, template: torch.Tensor, *, scale: float = 1.0, seed: int = 0,
-                 backend: str = "numba", predictor=None, informed_scale: float = 1.0):
+                 backend: str = "numba", predictor=None, score_scale: float = 1.0, informed_scale: float = 1.0):
         self.model = model
         self.space = space
         self.template = template.detach().double().clone()
@@ -146,14 +147,16 @@ class Tracker:
                          "informed": Sampler(sampler.scaled(*LOW_VARIANCE), space, parents, sigma),
                          "still": Sampler(sampler.scaled(*STILL), space, parents, sigma)}
         self._previous_fg = None
-        if not 0.0 < informed_scale <= 1.0:
-            raise InputError(f"the informed frames' image scale must be in (0, 1], got {informed_scale}")
-        self.coarse = None if informed_scale == 1.0 else SilhouetteRenderer(
-            [c.scaled(informed_scale) for c in cameras], ell, backend=backend)
-        if self.coarse is not None and (self.coarse.sizes < 8).any():
-            raise InputError(f"informed scale {informed_scale} leaves images of {self.coarse.sizes.tolist()} "
-                             "pixels; use a larger scale")
-        self.coarse_modes = ("informed", "still")    # the modes scored at informed_scale
+        #: the image scale at which each mode's sampler scores (see the class docstring)
+        self.scales = {"uninformed": float(score_scale), "informed": float(informed_scale),
+                       "still": float(informed_scale)}
+        self._scaled = {1.0: self.renderer}          # renderers of the scaled cameras, by scale
+        for f in set(self.scales.values()) - {1.0}:
+            if not 0.0 < f < 1.0:
+                raise InputError(f"an image scale for scoring must be in (0, 1], got {f}")
+            r = self._scaled[f] = SilhouetteRenderer([c.scaled(f) for c in cameras], ell, backend=backend)
+            if (r.sizes < 8).any():
+                raise InputError(f"image scale {f} leaves images of {r.sizes.tolist()} pixels; use a larger scale")
         self.colour = None             # an environment.ColourTerm: the appearance weight (eqs 5.1-5.4)
         self.proposal = None           # a motion.proposal.NeuralProposal: candidates beside the graph's
         self.proposal_informs = False  # whether its candidates alone make a frame informed
@@ -225,11 +228,10 @@ class Tracker:
                 mode, winner = self._inform(foreground, score)
             sampler = self.samplers[mode]
             step_score = score
-            if mode in self.coarse_modes and self.coarse is not None and colour is None:
-                step_score = FrameScore(self, self.coarse.observe(_resize_masks(foreground, self.coarse.sizes),
-                                                                  None if blocking is None else
-                                                                  _resize_masks(blocking, self.coarse.sizes)),
-                                        renderer=self.coarse)
+            if self.scales[mode] != 1.0 and colour is None:
+                r = self._scaled[self.scales[mode]]
+                step_score = FrameScore(self, r.observe(_resize_masks(foreground, r.sizes), None if blocking is None
+                                                        else _resize_masks(blocking, r.sizes)), renderer=r)
             for _ in range(max(1, refine)):
                 self.particles = sampler.step(self.particles, step_score, gen)
             self.last = sampler.estimate(self.particles)
@@ -237,7 +239,8 @@ class Tracker:
         reduced = self.last.clone()
         pose = self.space.to_full(reduced[None], self.template)[0]
         if self.predictor is not None:
-            self.predictor.observe(frame, pose, mode if n_fg else "still", winner)
+            self.predictor.observe(frame, pose, mode if n_fg else "still", winner,
+                                   joints=self.fk(reduced[None]).translations[0].numpy())
             self._previous_fg = [np.asarray(f, bool) for f in foreground]
         if self.proposal is not None:
             self.proposal.observe(reduced)
