@@ -408,19 +408,19 @@ def test_each_mode_scores_at_its_image_scale(scene, model, space):
     """score_scale / informed_scale: a mode's sampler scores against masks resized to the scaled
     cameras (a pixel is set where at least half its area is); a scale outside (0, 1] or one that
     leaves tiny images is refused."""
-    from torchmocap.track.tracker import _resize_masks
+    from torchmocap.observe.masks import resize_masks
     m = np.zeros((4, 6), bool)
     m[0, 0] = m[0, 1] = True              # 2 of 4 pixels of block (0, 0)
     m[2, 2] = True                        # 1 of 4 of block (1, 1)
     m[2:4, 4:6] = True                    # all of block (1, 2)
-    assert _resize_masks([m], np.array([[3, 2]]))[0].tolist() == [[True, False, False], [False, False, True]]
+    assert resize_masks([m], np.array([[3, 2]]))[0].tolist() == [[True, False, False], [False, False, True]]
     sc = read_scene(scene)
     sampler = load_sampler("bihs_fast", space)
     for bad in (0.0, 1.5, 0.02):
         with pytest.raises(InputError, match="scale"):
             Tracker(sc.cameras, model, space, sampler, sc.fps, sc.poses[0], informed_scale=bad)
     tr = Tracker(sc.cameras, model, space, sampler, sc.fps, sc.poses[0], informed_scale=0.5)
-    half = tr._scaled[0.5]
+    half = tr.renderer_at(0.5)
     assert half.sizes.tolist() == [[96, 72]] * 3
     scored = []
     original = half.score_pose_args

@@ -47,8 +47,9 @@ class PredictionSettings:
     before a new vertex joins the graph (2); still_pixels: changed mask pixels per camera below
     which a frame counts as no motion, at 384x288 (30; scaled with the image area);
     match_radius: metres within which a vertex matches the current snippet (default 0.10, twice
-    the thesis's eps_sn: measured on CMU 13_30 with a graph of tracked 13_29, 5 cm matched 2 %
-    of the frames, 10 cm 70 %; None: the graph's eps_sn); joint_motion: the joint angles of a prediction are the current
+    the thesis's eps_sn: measured on CMU 13_30 with a graph of tracked 13_29, 5 cm matched
+    0.2-2 % of the frames, 10 cm 48-72 % (two tracks of 13_29); None: the graph's eps_sn);
+    joint_motion: the joint angles of a prediction are the current
     ones plus the change from the match to its successor (True), or the successor's own (False,
     the thesis: eq 6.11 moves the pelvis only)."""
 

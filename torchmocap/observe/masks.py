@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import torch
 
@@ -77,3 +78,10 @@ class ForegroundObservation:
             fb[c, :h, :w] = fg[c] & b[c, :h, :w]
         n_fg = fb.reshape(len(sizes), -1).sum(1).astype(np.int64)
         return cls(fg, bl, sizes, pack_rows(fb), pack_rows(b), n_fg)
+
+
+def resize_masks(masks, sizes) -> list[np.ndarray]:
+    """Boolean masks resized to ``sizes (C, 2)`` (width, height): a pixel is set where at least
+    half of the area it covers is (area averaging, as for scoring at a lower resolution)."""
+    return [cv2.resize(np.asarray(m, np.float32), (int(w), int(h)), interpolation=cv2.INTER_AREA) >= 0.5
+            for m, (w, h) in zip(masks, sizes)]

@@ -8,11 +8,11 @@ kernels do each layer's bookkeeping in one call each:
   stage's parameters with noise drawn by the caller, elitism and clamping to the joint limits
   (pelvis rotations wrapped);
 - :func:`power_log_weights`: errors -> eqs 4.27 and 4.29 -> normalised log weights;
-- :func:`anneal_layers`: all layers of one stage with constant diffusion in one call, scoring
-  through the fused silhouette kernel (:func:`torchmocap.render.kernels.score_poses_kernel`),
-  so a stage costs one Python call instead of a few per layer;
-- :func:`anneal_branches`: every stage of every branch of a branch stage (BIHS's partitioning
-  schemes, about 20 stages) in one call.
+- :func:`anneal_layers`: all layers of one stage with constant diffusion, scoring through the
+  fused silhouette kernel (:func:`torchmocap.render.kernels.score_poses_kernel`);
+- :func:`anneal_branches`, which the sampler calls: a sequence of such stages, or every stage
+  of every branch of a branch stage (BIHS's partitioning schemes, about 20 stages), in one
+  call instead of a few Python calls per layer.
 
 They compute what :func:`~.particles.systematic_resample`, :func:`~torchmocap.body.rotations.
 wrap_angle`, :meth:`~torchmocap.body.pose.PoseSpace.clamp` and

@@ -28,8 +28,9 @@ from .particles import ParticleSet, gaussian_noise, weighted_covariance
 #: estimates (``score(x, parts, params)``), and merged branches are scored again together
 #: with ``params = ()``, which must give errors that compare across batches.  A score function
 #: that is the plain shape error may also offer ``fused_args(parts)``, the scoring arguments of
-#: :func:`.layer_kernels.anneal_layers` (None where it cannot), and ``count(n)``, told of the n
-#: evaluations made there; stages with constant diffusion then run all their layers in one call.
+#: :func:`.layer_kernels.anneal_branches` (None where it cannot), and ``count(n)``, told of the
+#: n evaluations made there; with constant diffusion an annealing stage then runs all its
+#: layers, and a branch stage all its stages, in one numba call.
 ScoreFn = Callable[[torch.Tensor, "tuple[int, ...] | None"], torch.Tensor]
 
 
@@ -157,7 +158,8 @@ class Sampler:
         if fused is not None and not cfg.adaptive and cfg.diffusion == "constant":
             args = fused(parts)
             if args is not None:
-                return self._anneal_fused(cur, cols, scales, N, args, score, generator)
+                x, e, log_w = self._run_fused(cur, [(0, stage)], [args], score, generator)
+                return ParticleSet(torch.from_numpy(x), torch.from_numpy(e), torch.from_numpy(log_w))
         for k in range(M):
             n = N
             cov = None
@@ -190,26 +192,6 @@ class Sampler:
                              else score(xs, parts))
         return cur
 
-    def _anneal_fused(self, cur: ParticleSet, cols, scales, N, args, score, generator) -> ParticleSet:
-        """:meth:`_anneal` with constant diffusion in one :func:`.layer_kernels.anneal_layers`
-        call; the random numbers are drawn in the same order, so the sets are the same."""
-        M, d = scales.shape
-        u0, noise = np.empty(M), np.empty((M, N, d))
-        for k in range(M):
-            u0[k] = float(torch.rand(1, generator=generator, dtype=torch.float64))
-            noise[k] = torch.randn(N, d, generator=generator, dtype=torch.float64).numpy()
-        D = self.space.dim
-        x, e, log_w = np.empty((N, D)), np.empty(N), np.empty(N)
-        ok = layer_kernels.anneal_layers(
-            np.ascontiguousarray(cur.x.double().numpy()), np.ascontiguousarray(cur.log_w.double().numpy()),
-            np.ascontiguousarray(cur.errors.double().numpy()), u0, noise, cols, scales,
-            bool(self.config.elitist), self.lower, self.upper, self.wrap_np, float(self.config.beta),
-            *args, kernels.block_size(N), x, e, log_w)
-        score.count(M * N)
-        if not ok:
-            raise InputError("shape errors must be finite")
-        return ParticleSet(torch.from_numpy(x), torch.from_numpy(e), torch.from_numpy(log_w))
-
     def _branches_fused(self, cur: ParticleSet, stage: BranchStage, estimated, score, generator):
         """:meth:`_branches` in one :func:`.layer_kernels.anneal_branches` call (constant
         diffusion, a score function that offers ``fused_args``), drawing the random numbers in
@@ -223,11 +205,19 @@ class Sampler:
         args = [score.fused_args(parts) for _, _, parts in runs]
         if any(a is None for a in args):
             return None
+        x, e, _ = self._run_fused(cur, [(b, s) for b, s, _ in runs], args, score, generator)
+        return self.weigh(x, torch.from_numpy(e)), est
+
+    def _run_fused(self, cur: ParticleSet, runs: list, args: list, score, generator):
+        """Stages ``runs`` ([(branch, stage)], a branch's stages consecutive) with their scoring
+        arguments ``args`` (``fused_args``) in one :func:`.layer_kernels.anneal_branches` call,
+        drawing the random numbers in the order the layer-by-layer path draws them; returns the
+        branches' final sets one after the other as ``(x, errors, log_w)`` arrays."""
         plan = np.empty((len(runs), len(layer_kernels.PLAN_COLUMNS)), np.int64)
         cols, scales, u0, noise, parts, cl, rad = [], [], [], [], [], [], []
         offs = np.zeros(5, np.int64)                 # cols, scales, noise, u0, ellipsoids
         n_out = 0
-        for i, ((b, s, _), a) in enumerate(zip(runs, args)):
+        for i, ((b, s), a) in enumerate(zip(runs, args)):
             _, c, _, _, sc = self._plan(s)
             M, N, d, E = s.layers, s.particles, len(c), len(a[1])
             plan[i] = (b, M, N, offs[0], d, offs[1], offs[2], offs[3], offs[4], E, kernels.block_size(N))
@@ -243,8 +233,7 @@ class Sampler:
             if i == len(runs) - 1 or runs[i + 1][0] != b:
                 n_out += N
         fk, frame = args[0][0], args[0][4:]
-        D = self.space.dim
-        x, e, log_w = np.empty((n_out, D)), np.empty(n_out), np.empty(n_out)
+        x, e, log_w = np.empty((n_out, self.space.dim)), np.empty(n_out), np.empty(n_out)
         ok = layer_kernels.anneal_branches(
             np.ascontiguousarray(cur.x.double().numpy()), np.ascontiguousarray(cur.log_w.double().numpy()),
             np.ascontiguousarray(cur.errors.double().numpy()), plan, np.concatenate(cols), np.concatenate(scales),
@@ -254,4 +243,4 @@ class Sampler:
         if not ok:
             raise InputError("shape errors must be finite")
         score.count(int((plan[:, 1] * plan[:, 2]).sum()))
-        return self.weigh(x, torch.from_numpy(e)), est
+        return x, e, log_w

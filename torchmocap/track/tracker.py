@@ -20,6 +20,7 @@ from ..body.outer import OuterShape
 from ..body.pose import PoseSpace
 from ..cameras.camera import Camera
 from ..errors import InputError
+from ..observe.masks import resize_masks
 from ..render.silhouette import SilhouetteRenderer
 from .config import SamplerConfig
 from .particles import ParticleSet
@@ -92,14 +93,6 @@ class FrameScore:
         self.evaluations += int(n)
 
 
-def _resize_masks(masks, sizes) -> list[np.ndarray]:
-    """Boolean masks resized to ``sizes (C, 2)`` (width, height): a pixel is set where at least
-    half of the area it covers is."""
-    import cv2
-    return [cv2.resize(np.asarray(m, np.float32), (int(w), int(h)), interpolation=cv2.INTER_AREA) >= 0.5
-            for m, (w, h) in zip(masks, sizes)]
-
-
 def frame_generator(seed: int, frame: int) -> torch.Generator:
     """The random generator of one frame (independent of how the run was split up)."""
     return torch.Generator().manual_seed(int(seed) * 1_000_003 + int(frame))
@@ -151,12 +144,8 @@ class Tracker:
         self.scales = {"uninformed": float(score_scale), "informed": float(informed_scale),
                        "still": float(informed_scale)}
         self._scaled = {1.0: self.renderer}          # renderers of the scaled cameras, by scale
-        for f in set(self.scales.values()) - {1.0}:
-            if not 0.0 < f < 1.0:
-                raise InputError(f"an image scale for scoring must be in (0, 1], got {f}")
-            r = self._scaled[f] = SilhouetteRenderer([c.scaled(f) for c in cameras], ell, backend=backend)
-            if (r.sizes < 8).any():
-                raise InputError(f"image scale {f} leaves images of {r.sizes.tolist()} pixels; use a larger scale")
+        for f in self.scales.values():
+            self.renderer_at(f)                      # bad scales fail here, not in the first frame
         self.colour = None             # an environment.ColourTerm: the appearance weight (eqs 5.1-5.4)
         self.proposal = None           # a motion.proposal.NeuralProposal: candidates beside the graph's
         self.proposal_informs = False  # whether its candidates alone make a frame informed
@@ -188,6 +177,18 @@ class Tracker:
         if self.proposal is not None:
             for x in estimates or []:
                 self.proposal.observe(x)
+
+    def renderer_at(self, f: float) -> SilhouetteRenderer:
+        """The renderer of the cameras scaled by ``f`` (0 < f <= 1; made once)."""
+        if f not in self._scaled:
+            if not 0.0 < f < 1.0:
+                raise InputError(f"an image scale for scoring must be in (0, 1], got {f}")
+            r = SilhouetteRenderer([c.scaled(f) for c in self.renderer.cameras], self.renderer.ellipsoids,
+                                   backend=self.renderer.backend)
+            if (r.sizes < 8).any():
+                raise InputError(f"image scale {f} leaves images of {r.sizes.tolist()} pixels; use a larger scale")
+            self._scaled[f] = r
+        return self._scaled[f]
 
     def score(self, x: torch.Tensor, obs, parts=None) -> torch.Tensor:
         """``(N,)`` float64 shape errors of reduced poses ``x (N, D)``."""
@@ -229,9 +230,9 @@ class Tracker:
             sampler = self.samplers[mode]
             step_score = score
             if self.scales[mode] != 1.0 and colour is None:
-                r = self._scaled[self.scales[mode]]
-                step_score = FrameScore(self, r.observe(_resize_masks(foreground, r.sizes), None if blocking is None
-                                                        else _resize_masks(blocking, r.sizes)), renderer=r)
+                r = self.renderer_at(self.scales[mode])
+                step_score = FrameScore(self, r.observe(resize_masks(foreground, r.sizes), None if blocking is None
+                                                        else resize_masks(blocking, r.sizes)), renderer=r)
             for _ in range(max(1, refine)):
                 self.particles = sampler.step(self.particles, step_score, gen)
             self.last = sampler.estimate(self.particles)
