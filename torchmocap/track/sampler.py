@@ -105,9 +105,9 @@ class Sampler:
         return final.best()
 
     def _branches(self, cur, stage: BranchStage, estimated, score, generator):
-        fused = getattr(score, "fused_args", None)
-        if fused is not None and not self.config.adaptive and self.config.diffusion == "constant":
-            out = self._branches_fused(cur, stage, estimated, score, generator)
+        fused = self._fused_args(score)
+        if fused is not None:
+            out = self._branches_fused(cur, stage, estimated, fused, score, generator)
             if out is not None:
                 return out
         outs = []
@@ -154,8 +154,8 @@ class Sampler:
         M, N = stage.layers, stage.particles
         r = cfg.final_std_ratio
         d = len(stage.params)
-        fused = getattr(score, "fused_args", None)
-        if fused is not None and not cfg.adaptive and cfg.diffusion == "constant":
+        fused = self._fused_args(score)
+        if fused is not None:
             args = fused(parts)
             if args is not None:
                 x, e, log_w = self._run_fused(cur, [(0, stage)], [args], score, generator)
@@ -192,7 +192,14 @@ class Sampler:
                              else score(xs, parts))
         return cur
 
-    def _branches_fused(self, cur: ParticleSet, stage: BranchStage, estimated, score, generator):
+    def _fused_args(self, score):
+        """``score.fused_args`` where this strategy can run fused (constant diffusion, fixed
+        sample sets) and the score function offers it, else None."""
+        if self.config.adaptive or self.config.diffusion != "constant":
+            return None
+        return getattr(score, "fused_args", None)
+
+    def _branches_fused(self, cur: ParticleSet, stage: BranchStage, estimated, fused, score, generator):
         """:meth:`_branches` in one :func:`.layer_kernels.anneal_branches` call (constant
         diffusion, a score function that offers ``fused_args``), drawing the random numbers in
         the order the stage-by-stage path draws them; None where a stage cannot be fused."""
@@ -202,7 +209,7 @@ class Sampler:
             for s in branch:
                 runs.append((b, s, self.render_sets(est | set(s.params))))
                 est = est | set(s.estimates)
-        args = [score.fused_args(parts) for _, _, parts in runs]
+        args = [fused(parts) for _, _, parts in runs]
         if any(a is None for a in args):
             return None
         x, e, _ = self._run_fused(cur, [(b, s) for b, s, _ in runs], args, score, generator)
