@@ -14,7 +14,11 @@ session (the self-training setting: models learned from the tracker's own output
 when they come out `unknown`.  Writes benchmarks/results/activity/{summary.md, summary.json,
 confusion_*.png}.
 
-Usage: python benchmarks/activity_eval.py [--tracked] [--smoothing hmm none] [--relax 2 3]
+Each split is recognised with both distances of the recognizer (``features``: eq 6.5 on the raw
+snippets, and the motion features) over a few unknown thresholds around each one's default.
+
+Usage: python benchmarks/activity_eval.py [--tracked] [--smoothing hmm none] [--features snippet motion]
+       [--relax R ...]
 """
 from __future__ import annotations
 
@@ -35,6 +39,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 OUT = Path(__file__).resolve().parent / "results" / "activity"
 FPS = 25.0
+#: unknown thresholds (eps_sn) tried per kind of features unless --relax is given
+RELAX = {"snippet": [2.0, 3.0], "motion": [0.9, 1.0, 1.1]}
 SPLITS = {"same subject": (["13_29"], "13_30"), "cross subject": (["13_29", "13_30"], "14_14")}
 
 
@@ -75,8 +81,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tracked", action="store_true", help="also test on tracked synthetic scenes (slow)")
     ap.add_argument("--smoothing", nargs="+", default=["hmm", "none"], choices=["hmm", "none"])
-    ap.add_argument("--relax", nargs="+", type=float, default=[2.0, 3.0],
-                    help="unknown thresholds in units of eps_sn (the recognizer's default is 2)")
+    ap.add_argument("--features", nargs="+", default=["snippet", "motion"], choices=["snippet", "motion"],
+                    help="recognition distances to compare (default: both)")
+    ap.add_argument("--relax", nargs="+", type=float,
+                    help=f"unknown thresholds in units of eps_sn (default per features: {RELAX})")
     args = ap.parse_args()
     if not (DATA / "cmu" / "13_29.amc").exists() or not (DATA / "mocap6").exists():
         sys.exit(f"{DATA}/cmu and {DATA}/mocap6 are needed for this experiment")
@@ -88,29 +96,32 @@ def main() -> None:
     if args.tracked:
         sources["tracked"] = {s: load_joint_track(tracked(s)) for s in tracks}
     for split, (train, test) in SPLITS.items():
-        for smoothing in args.smoothing:
-            for relax in args.relax:
+        for smoothing, features in [(m, f) for m in args.smoothing for f in args.features]:
+            for relax in args.relax or RELAX[features]:
                 for kind, src in sources.items():
-                    rec = ActivityRecognizer(smoothing=smoothing, relax=relax).fit([src[s] for s in train],
-                                                                                  [truth[s] for s in train])
+                    rec = ActivityRecognizer(smoothing=smoothing, relax=relax, features=features).fit(
+                        [src[s] for s in train], [truth[s] for s in train])
                     track = src[test]
                     pred = rec.predict(track)
                     rep = classification_report(truth[test], pred, rec.classes_())
-                    tag = f"{split.replace(' ', '_')}_{kind.replace(' ', '_')}_{smoothing}_relax{relax:g}"
-                    desc = f"{split}: train {'+'.join(train)}, test {test} ({kind}), {smoothing}, relax {relax:g}"
+                    tag = f"{split.replace(' ', '_')}_{kind.replace(' ', '_')}_{features}_{smoothing}_relax{relax:g}"
+                    desc = (f"{split}: train {'+'.join(train)}, test {test} ({kind}), {features} features, "
+                            f"{smoothing}, relax {relax:g}")
                     plot_confusion(OUT / f"confusion_{tag}.png", rep, desc)
                     rows.append({"split": split, "train": train, "test": test, "input": kind, "relax": relax,
+                                 "features": features,
                                  "smoothing": smoothing, "vertices": len(rec.graph_), **rep.summary()})
                     print(f"{desc}: accuracy {100 * rep.accuracy:5.1f} %, known classes "
                           f"{100 * rep.known_accuracy:5.1f} %, absent -> unknown {100 * rep.absent_as_unknown:5.1f} %",
                           flush=True)
                     (OUT / f"report_{tag}.md").write_text(rep.markdown(desc) + "\n")
     lines = ["# Activity recognition, CMU sessions with mocap6 labels, 25 Hz", "",
-             "| split | train -> test | input | smoothing | relax | graph vertices | frame accuracy | "
-             "known-class accuracy | absent classes -> unknown |", "|---|---|---|---|---|---|---|---|---|"]
+             "| split | train -> test | input | features | smoothing | relax | graph vertices | frame accuracy | "
+             "known-class accuracy | absent classes -> unknown |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         absent = "-" if r["absent_frames"] == 0 else f"{100 * r['absent_as_unknown']:.1f} %"
-        lines.append(f"| {r['split']} | {'+'.join(r['train'])} -> {r['test']} | {r['input']} | {r['smoothing']} | {r['relax']:g} | "
+        lines.append(f"| {r['split']} | {'+'.join(r['train'])} -> {r['test']} | {r['input']} | {r['features']} | "
+                     f"{r['smoothing']} | {r['relax']:g} | "
                      f"{r['vertices']} | {100 * r['accuracy']:.1f} % | {100 * r['known_accuracy']:.1f} % | {absent} |")
     write_summary(OUT, lines, rows)
 

@@ -15,7 +15,8 @@ from torchmocap.body import BodyModel
 from torchmocap.errors import FormatError, InputError
 from torchmocap.io.labels import labels_at_rate, read_frame_labels
 from torchmocap.recognize import hmm
-from torchmocap.recognize.activity import UNKNOWN, ActivityRecognizer
+from torchmocap.motion.index import brute_force_distances
+from torchmocap.recognize.activity import UNKNOWN, ActivityRecognizer, motion_features
 from torchmocap.recognize.report import classification_report, plot_confusion
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -104,6 +105,47 @@ def test_online_updates_match_offline_filtering(model, fitted):
         a = hmm.forward_step(a, log_e[t], log_a, log_s)
         filt.append(fitted.classes_()[int(np.argmax(a))])
     assert online == filt
+
+
+def test_motion_features_split_each_joint_into_motion_and_mean_posture():
+    """Eq 6.5 over motion_features is (sum_t |dc_t| + w |dm|) / (s + 1) per joint, computed here
+    the obvious way; a constant offset of one joint (a posture) moves only the posture part."""
+    rng = np.random.default_rng(3)
+    s, w = 7, 1.5
+    a, b = rng.normal(size=(2, s, 28, 3))
+    fa, fb = motion_features(np.stack([a.ravel(), b.ravel()]), s, w)
+    ca, cb = a - a.mean(0), b - b.mean(0)
+    per_joint = (np.linalg.norm(ca - cb, axis=-1).sum(0) + w * np.linalg.norm(a.mean(0) - b.mean(0), axis=-1)) / (s + 1)
+    assert brute_force_distances(fa[None], fb[None])[0, 0] == pytest.approx(per_joint.mean(), rel=1e-12)
+    shifted = a.copy()
+    shifted[:, 5] += [0.1, -0.2, 0.05]
+    (f2,) = motion_features(shifted.ravel()[None], s, w)
+    moved = np.nonzero(~np.isclose(f2, fa, atol=1e-12))[0]
+    assert np.array_equal(moved, np.arange(s * 84 + 15, s * 84 + 18))
+    assert f2[moved] - fa[moved] == pytest.approx(w * np.array([0.1, -0.2, 0.05]))
+
+
+def test_motion_features_recognise_the_same_motion_in_another_posture(model):
+    """A trunk held 0.15 rad further forward throughout (another person's posture): eq 6.5 on
+    raw snippets loses most frames to other classes or unknown, the motion features label them
+    as well as without the lean."""
+    import torch
+
+    from _activities import activity_poses
+    from torchmocap.motion.snippets import JointTrack
+
+    def track(order, lean, heading):
+        poses = torch.cat([activity_poses(model, k, 75, heading=heading) for k in order])
+        for part in ("ULW", "OLW", "UBW", "OBW"):
+            poses[:, 3 + 3 * model.tables.part_index(part) + 1] += lean
+        return JointTrack.from_poses(model, poses, 25.0), np.repeat(order, 75)
+
+    train = track(("step", "wave", "bow"), 0.0, 0.0)
+    upright, leaning = track(("wave", "bow", "step"), 0.0, 1.0), track(("wave", "bow", "step"), 0.15, 1.0)
+    acc = {f: [ActivityRecognizer(features=f).fit([train[0]], [train[1]]).score(*t) for t in (upright, leaning)]
+           for f in ("snippet", "motion")}
+    assert acc["motion"][1] > 0.75 and acc["motion"][1] == pytest.approx(acc["motion"][0], abs=0.03)
+    assert acc["snippet"][1] < 0.5 < acc["snippet"][0]
 
 
 def test_partial_fit_adds_a_class_and_streams_must_agree(model):

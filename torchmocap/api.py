@@ -385,7 +385,7 @@ def learn_graph(poses: list, out: str | Path, *, labels: list | None = None, gra
 
 
 def recognize(graph: str | Path, poses: str | Path, out: str | Path, *, labels: str | Path | None = None,
-              smoothing: str = "hmm", relax: float = 2.0, label_fps: float = 120.0,
+              smoothing: str = "hmm", relax: float | None = None, features: str = "snippet", label_fps: float = 120.0,
               label_start: float = 0.0) -> dict:
     """Label every frame of a pose file with the activities of a labelled graph; writes
     ``labels.csv`` (``instance,<stream>...``) into ``out`` and, given true ``labels``, per stream
@@ -397,7 +397,8 @@ def recognize(graph: str | Path, poses: str | Path, out: str | Path, *, labels: 
     from .recognize.report import classification_report, plot_confusion
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rec = ActivityRecognizer.from_graph(load_graph(graph), smoothing=smoothing, relax=relax)
+    rec = ActivityRecognizer.from_graph(load_graph(graph), smoothing=smoothing, relax=relax,
+                                         features=features)
     track = load_joint_track(poses)
     pred = {s: rec.predict(track, s) for s in rec.streams_}
     write_kitchen_labels(out / "labels.csv", np.arange(len(track)), {s: list(v) for s, v in pred.items()})

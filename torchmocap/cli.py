@@ -349,9 +349,14 @@ def _parser() -> argparse.ArgumentParser:
     rc.add_argument("--labels", help="true labels to score against (same formats as learn)")
     rc.add_argument("--smoothing", choices=["hmm", "none"], default="hmm",
                     help="temporal smoothing of the labels (default: %(default)s)")
-    rc.add_argument("--relax", type=float, default=2.0,
-                    help="unknown beyond RELAX x eps_sn from every training snippet (default: %(default)s; "
-                    "the thesis suggests 3)")
+    rc.add_argument("--relax", type=float,
+                    help="unknown beyond RELAX x eps_sn from every training snippet, in the distance of "
+                    "--features (default: 2 for snippet, 1 for motion; the thesis suggests 3)")
+    rc.add_argument("--features", choices=["snippet", "motion"], default="snippet",
+                    help="what the distance compares: 'snippet' (eq 6.5 on the raw snippets, the thesis) or "
+                    "'motion' (every joint's motion about its mean over the snippet, plus that mean posture: "
+                    "far better across subjects on exercises, worse where posture defines the activity) "
+                    "(default: %(default)s)")
     rc.add_argument("--label-fps", type=float, default=120.0, help="frame rate of frame,label files (default: %(default)s)")
     rc.add_argument("--label-start", type=float, default=0.0, help="seconds into the labelled recording (default: 0)")
 
@@ -369,7 +374,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="local process pool or Dask distributed (default: %(default)s)")
     kt.add_argument("--workers", type=int, default=2, help="processes of the pool / LocalCluster (default: %(default)s)")
     kt.add_argument("--scheduler", help="address of a running Dask scheduler (implies --engine dask)")
-    kt.add_argument("--relax", type=float, default=2.0, help="unknown threshold in eps_sn (default: %(default)s)")
+    kt.add_argument("--relax", type=float,
+                    help="unknown threshold in eps_sn (default: 2 for snippet, 1 for motion features)")
+    kt.add_argument("--features", choices=["snippet", "motion"], default="snippet",
+                    help="recognition distance, as for recognize (default: %(default)s)")
     kt.add_argument("--smoothing", choices=["hmm", "none"], default="hmm", help="label smoothing (default: %(default)s)")
     kt.add_argument("--track", action="store_true",
                     help="the sequences are video sequences (scene or mask folders with labels.csv, e.g. from "
@@ -503,7 +511,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {args.out}: {len(g)} vertices from {len(g.sequences)} sequences, {ctn} CTN links")
         elif args.command == "recognize":
             acc = api.recognize(args.graph, args.poses, args.out, labels=args.labels, smoothing=args.smoothing,
-                                relax=args.relax, label_fps=args.label_fps, label_start=args.label_start)
+                                relax=args.relax, features=args.features, label_fps=args.label_fps, label_start=args.label_start)
             print(f"wrote {Path(args.out) / 'labels.csv'}")
             for s, a in acc.items():
                 if a is not None:
@@ -512,7 +520,7 @@ def main(argv: list[str] | None = None) -> int:
             from .recognize.kitchen import run_kitchen
             summ = run_kitchen(args.root, args.out, train=args.train, engine="dask" if args.scheduler else args.engine,
                                workers=args.workers, scheduler=args.scheduler, relax=args.relax,
-                               smoothing=args.smoothing,
+                               features=args.features, smoothing=args.smoothing,
                                track={"preset": args.preset, "init": args.init, "environment": args.environment,
                                       "body": "dataset" if args.init == "dataset" else "mean"}
                                if args.track else None)

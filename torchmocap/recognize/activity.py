@@ -2,12 +2,28 @@
 
 :class:`ActivityRecognizer` keeps a :class:`~torchmocap.motion.graph.MotionGraph` of labelled
 training snippets.  A frame is described by the snippet of its recent motion; its label is the
-label of the nearest training snippet (eq 6.5) if that is within ``relax x eps_sn``, else
-``unknown``.  The thesis suggests relax = 3; our default is 2 (10 cm), measured on the CMU
-sessions: at 3 x 5 cm every frame of an activity missing from training (Jog) took the label
-of a similar one (KneeRaise), at 2 x 5 cm 98 % of them came out ``unknown``, while labelling
-the same subject's known activities as well (see benchmarks/activity_eval.py).  With ``smoothing="hmm"`` (default)
-the per-frame evidence feeds an HMM over the classes plus ``unknown`` whose transitions come
+label of the nearest training snippet if that is within ``relax x eps_sn``, else ``unknown``.
+
+The distance (``features``): by default the thesis's eq 6.5 on the raw snippets
+(``"snippet"``), with relax = 2 (10 cm; the thesis suggests 3): at 3 x 5 cm every frame of an
+activity missing from training (Jog) took the label of a similar one (KneeRaise), at 2 x 5 cm
+98 % came out ``unknown`` (benchmarks/activity_eval.py).  Eq 6.5 adds a difference in posture
+(how the arms are carried during a squat) into every one of the s poses, so it is dominated by
+posture, which differs between people: across subjects it labels 49 % of the frames right.
+``"motion"`` compares every joint's positions relative to their mean over the snippet (the
+motion) and, with ``posture_weight``, that mean (:func:`motion_features`): on the CMU
+exercises nearest-snippet accuracy across subjects rises from 68 % to 88 % and the recognizer
+(relax = 1, its default for these features, 5 cm in their about 2.5 x smaller unit) reaches
+82 % across subjects and 93 % on the same subject.  It is not the default because
+
+- it discounts posture, which defines other activities: on the synthetic step/wave sequences of
+  the tests, which differ mostly in posture, it labels half of the frames wrong where eq 6.5
+  gets 79-98 % right;
+- its unknown threshold is a narrow choice: on the CMU sessions at relax 1.05 the frames of the
+  activity missing from training (Jog) took a known label, at 0.9 the other subject's accuracy
+  fell from 82 to 76 % (79 to 69 % on tracked joints).
+
+With ``smoothing="hmm"`` (default) the per-frame evidence feeds an HMM over the classes plus ``unknown`` whose transitions come
 from the training label sequences (how long each activity lasts, which follows which): the
 thesis's proposed extension.  Emission scores: ``exp(-d_c / temperature)`` with d_c the
 distance to the nearest snippet of class c among the ``k`` nearest (``unknown`` scores as a
@@ -24,12 +40,27 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 
 from ..errors import InputError
 from ..motion.graph import GraphSettings, MotionGraph
+from ..motion.index import SnippetIndex
 from ..motion.snippets import JointTrack, SnippetHistory, pelvis_offsets, track_snippets
 from . import hmm
 
 UNKNOWN = "unknown"
 SMOOTHING = ("hmm", "none")
+FEATURES = ("snippet", "motion")
+#: the unknown threshold (in eps_sn) of each kind of features when ``relax`` is not given
+DEFAULT_RELAX = {"snippet": 2.0, "motion": 1.0}
 DEFAULT_STREAM = "label"
+
+
+def motion_features(snippets: np.ndarray, s: int, posture_weight: float) -> np.ndarray:
+    """``(n, (s + 1) * 84)`` recognition features of flat snippets ``(n, s * 84)``: every
+    joint's positions relative to its mean over the snippet (the motion), followed by
+    ``posture_weight`` times that mean (the posture).  Eq 6.5 over these is
+    ``(sum_t |dc_t| + w |dm|) / (s + 1)`` per joint, where eq 6.5 over the raw snippet adds the
+    posture difference ``dm`` into every one of the s poses."""
+    x = np.asarray(snippets, np.float64).reshape(len(snippets), s, -1)
+    mean = x.mean(1, keepdims=True)
+    return np.concatenate([x - mean, posture_weight * mean], 1).reshape(len(x), -1)
 
 
 def _as_streams(y, n: int, name: str) -> dict[str, np.ndarray]:
@@ -60,13 +91,16 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
     Args:
         s, min_move, eps_sn, eps_tn: snippet and graph settings (thesis: 7, 2 cm, 5 cm, 25).
         relax: frames whose nearest training snippet is farther than ``relax * eps_sn`` are
-            ``unknown`` (thesis: 3; default 2, see above).
+            ``unknown`` (default: 2 for ``features="snippet"``, 1 for ``"motion"``, see above).
         k: nearest snippets consulted per frame.
         smoothing: ``"hmm"`` or ``"none"``.
         temperature: metres; softness of the emission scores.
         unknown_share: probability of going to ``unknown`` when an activity ends.
         frame: snippet frame, ``"heading"`` (default) or the thesis's ``"pelvis"``
             (:mod:`torchmocap.motion.snippets`).
+        features: ``"snippet"`` (default, eq 6.5 on the raw snippets, the thesis's distance) or
+            ``"motion"`` (:func:`motion_features`).
+        posture_weight: weight of the mean posture in the ``"motion"`` features.
 
     ``fit(X, y)``: X a list of :class:`JointTrack`, y per track a ``(T,)`` label sequence or a
     dict {stream: (T,) labels}.  ``predict(track)`` -> ``(T,)`` labels (``stream=`` picks one of
@@ -76,8 +110,9 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
     """
 
     def __init__(self, s: int = 7, min_move: float = 0.02, eps_sn: float = 0.05, eps_tn: int = 25,
-                 relax: float = 2.0, k: int = 32, smoothing: str = "hmm", temperature: float = 0.02,
-                 unknown_share: float = 0.1, frame: str = "heading"):
+                 relax: float | None = None, k: int = 32, smoothing: str = "hmm", temperature: float = 0.02,
+                 unknown_share: float = 0.1, frame: str = "heading", features: str = "snippet",
+                 posture_weight: float = 1.0):
         self.s = s
         self.min_move = min_move
         self.eps_sn = eps_sn
@@ -88,11 +123,15 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
         self.temperature = temperature
         self.unknown_share = unknown_share
         self.frame = frame
+        self.features = features
+        self.posture_weight = posture_weight
 
     # -- training ---------------------------------------------------------------------------
     def fit(self, X: list[JointTrack], y: list) -> "ActivityRecognizer":
         if self.smoothing not in SMOOTHING:
             raise InputError(f"smoothing must be one of {SMOOTHING}, got {self.smoothing!r}")
+        if self.features not in FEATURES:
+            raise InputError(f"features must be one of {FEATURES}, got {self.features!r}")
         self.graph_ = MotionGraph(GraphSettings(self.s, self.min_move, self.eps_sn, self.eps_tn, self.frame))
         self.streams_: dict[str, _Stream] = {}
         self._fps: list[float] = []
@@ -128,6 +167,11 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
                                                   np.array(self.graph_.labels_of(range(len(self.graph_)), s), dtype=str))
                                for s in self.streams_}
         self._offsets = pelvis_offsets()
+        if self.features == "snippet":
+            self._index = self.graph_.index
+        else:
+            self._index = SnippetIndex((self.s + 1) * 84)
+            self._index.add(self._features(self.graph_.index.data))
         self.reset()
 
     @classmethod
@@ -180,13 +224,25 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
         """``(n, S)`` log emission scores of query snippets ``(n, d)``."""
         st = self.streams_[stream]
         C = len(st.classes)
-        dist, idx = self.graph_.index.kneighbors(snippets, self.k)
+        dist, idx = self._index.kneighbors(self._features(snippets), self.k)
         lab = self._vertex_labels[stream][idx]                       # (n, k)
         d_c = np.full((len(snippets), C + 1), np.inf)
         for c in range(C):
             d_c[:, c] = np.where(lab == c, dist, np.inf).min(1)
-        d_c[:, C] = self.relax * self.eps_sn
+        d_c[:, C] = self.relax_ * self.eps_sn
         return -d_c / self.temperature
+
+    @property
+    def relax_(self) -> float:
+        """The unknown threshold in use (``relax`` or the features' default)."""
+        return DEFAULT_RELAX[self.features] if self.relax is None else float(self.relax)
+
+    def _features(self, snippets: np.ndarray) -> np.ndarray:
+        """Recognition features of flat snippets ``(n, s * 84)`` (the snippets themselves for
+        ``features="snippet"``)."""
+        if self.features == "snippet":
+            return snippets
+        return motion_features(snippets, self.s, self.posture_weight)
 
     def _hmm(self, stream: str, fps: float):
         st = self.streams_[stream]

@@ -119,8 +119,8 @@ def _run_units(fn, units: list[tuple], engine: str, workers: int, scheduler: str
 
 
 def run_kitchen(root: str | Path, out: str | Path, *, train: list[str] | None = None, engine: str = "local",
-                workers: int = 2, scheduler: str | None = None, relax: float = 2.0,
-                smoothing: str = "hmm", track: dict | None = None) -> dict:
+                workers: int = 2, scheduler: str | None = None, relax: float | None = None,
+                features: str = "snippet", smoothing: str = "hmm", track: dict | None = None) -> dict:
     """Evaluate recognition over the sequences under ``root``; ``train``: names of the
     training sequences (the others are tested), default leave-one-sequence-out; ``track``:
     track the video sequences first with these tracking options (module docstring).
@@ -136,7 +136,7 @@ def run_kitchen(root: str | Path, out: str | Path, *, train: list[str] | None = 
     seqs = find_sequences(root)
     names = [p.name for p in seqs]
     (out / "results").mkdir(parents=True, exist_ok=True)
-    params = {"relax": relax, "smoothing": smoothing}
+    params = {"relax": relax, "features": features, "smoothing": smoothing}
     if train:
         missing = sorted(set(train) - set(names))
         if missing:
