@@ -4,11 +4,12 @@ d.o.f. set, BIHS, seed 0, started from the ground truth of the first frame):
 
   (a) 13_29 tracked with an empty graph that learns online (--learn), against uninformed BIHS;
   (b) 13_30 tracked with the graph learned (torchmocap learn) from the *tracked* output of
-      uninformed 13_29, with match radii of 5 cm (the thesis's eps_sn), 8 and 10 cm (our
-      default, --match-radius), with the thesis's successor poses at 10 cm
-      (--successor-poses), at 10 cm with the graph also learning from 13_30 as it goes
-      (--graph G --learn), against uninformed BIHS, and the control: low-variance BIHS without
-      the predictions (--low-variance);
+      uninformed 13_29: matched on motion features (the default, --match-features motion)
+      within 5 cm (the thesis's eps_sn, the default) and 4 cm, and on raw snippets (the
+      thesis, --match-features snippet) within 5, 8 and 10 cm; with the thesis's successor
+      poses (--successor-poses); with the graph also learning from 13_30 as it goes (--graph G
+      --learn); against uninformed BIHS, and the control: low-variance BIHS without the
+      predictions (--low-variance);
   (c) 13_30 with the neural next-pose model (checkpoints/next_pose_cmu13.pt, trained on the
       ground truth of 13_29) as a proposal beside the graph (--proposal), also making frames
       without a graph match informed (--proposal-informs), and as the only motion model (no
@@ -69,14 +70,17 @@ def main() -> None:
     if not graph.exists():
         api.learn_graph([OUT / "13_29_uninformed" / "poses.npz"], graph)
     rows += [run("13_30_uninformed", "13_30"), run("13_30_uninformed_half_scale", "13_30", score_scale=0.5)]
-    rows += [run(f"13_30_informed_{int(100 * r)}cm", "13_30", graph=str(graph), match_radius=r) for r in (0.05, 0.08, 0.10)]
-    rows += [run("13_30_informed_10cm_full_scale", "13_30", graph=str(graph), informed_scale=1.0)]
-    rows += [run("13_30_informed_10cm_learning", "13_30", graph=str(graph), match_radius=0.10, learn=True),
-             run("13_30_informed_10cm_learning_full_scale", "13_30", graph=str(graph), learn=True, informed_scale=1.0)]
-    rows += [run("13_30_informed_10cm_successor_poses", "13_30", graph=str(graph), joint_motion=False)]
+    rows += [run("13_30_informed", "13_30", graph=str(graph)),
+             run("13_30_informed_4cm", "13_30", graph=str(graph), match_radius=0.04)]
+    rows += [run(f"13_30_informed_snippets_{int(100 * r)}cm", "13_30", graph=str(graph), match_features="snippet",
+                 match_radius=r) for r in (0.05, 0.08, 0.10)]
+    rows += [run("13_30_informed_full_scale", "13_30", graph=str(graph), informed_scale=1.0)]
+    rows += [run("13_30_informed_learning", "13_30", graph=str(graph), learn=True),
+             run("13_30_informed_learning_full_scale", "13_30", graph=str(graph), learn=True, informed_scale=1.0)]
+    rows += [run("13_30_informed_successor_poses", "13_30", graph=str(graph), joint_motion=False)]
     ckpt = str(ROOT / "checkpoints" / "next_pose_cmu13.pt")
-    rows += [run("13_30_informed_10cm_neural_proposals", "13_30", graph=str(graph), proposal=ckpt),
-             run("13_30_informed_10cm_neural_proposals_inform", "13_30", graph=str(graph), proposal=ckpt,
+    rows += [run("13_30_informed_neural_proposals", "13_30", graph=str(graph), proposal=ckpt),
+             run("13_30_informed_neural_proposals_inform", "13_30", graph=str(graph), proposal=ckpt,
                  proposal_informs=True),
              run("13_30_neural_proposals_only", "13_30", proposal=ckpt, proposal_informs=True)]
     rows += [run("13_30_low_variance", "13_30", low_variance=True),

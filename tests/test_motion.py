@@ -247,6 +247,40 @@ def test_predictor_matches_known_motion_and_learns_new_motion(model):
     assert p.is_still(still, still) and not p.is_still(moved, still)
 
 
+def test_motion_matches_follow_the_growing_graph_and_ignore_posture(model):
+    """match_features="motion": the matches are the vertices within the radius under eq 6.5 on
+    motion_features (brute force), also after the graph grew; the same step with the trunk
+    held 0.2 rad further forward still matches, where raw snippets within 10 cm do not."""
+    from torchmocap.motion.index import brute_force_distances
+    from torchmocap.motion.predict import MotionPredictor, PredictionSettings
+    from torchmocap.motion.snippets import motion_features
+    step = activity_poses(model, "step", 75)
+    g = MotionGraph()
+    g.add_track(JointTrack.from_poses(model, step, 25.0))
+    lean = step.clone()
+    for part in ("ULW", "OLW", "UBW", "OBW"):
+        lean[:, 3 + 3 * model.tables.part_index(part) + 1] += 0.2
+    found = {}
+    for kind in ("motion", "snippet"):
+        p = MotionPredictor(g, model, 25.0, learn=False, settings=PredictionSettings(match_features=kind))
+        for f in range(30):
+            p.observe(f, lean[f], "uninformed")
+        found[kind] = len(p._matches(p._history.snippet())[0])
+    assert found["motion"] > 0 and found["snippet"] == 0
+    p = MotionPredictor(g, model, 25.0, learn=False)
+    for f in range(30):
+        p.observe(f, step[f], "uninformed")
+    p._matches(p._history.snippet())                     # the motion index is built ...
+    n0 = len(g)
+    g.add_track(JointTrack.from_poses(model, activity_poses(model, "step", 75, phase=0.3), 25.0))   # ... then grows
+    q = p._history.snippet()
+    idx, dist = p._matches(q)
+    d = brute_force_distances(motion_features(q[None], 7, 1.0), motion_features(g.index.data, 7, 1.0))[0]
+    assert sorted(idx.tolist()) == sorted(np.nonzero(d <= 0.05)[0].tolist())
+    assert idx.max() >= n0
+    assert np.allclose(dist, np.sort(d[d <= 0.05]))
+
+
 def test_neural_proposal_inverse_kinematics_and_candidates(model):
     """The next-pose checkpoint's proposals: IK recovers the joints of a known pose from a start
     0.1 rad away, and the proposals are poses of the d.o.f. set inside its limits."""

@@ -14,9 +14,10 @@ from scipy.special import logsumexp
 from torchmocap.body import BodyModel
 from torchmocap.errors import FormatError, InputError
 from torchmocap.io.labels import labels_at_rate, read_frame_labels
-from torchmocap.recognize import hmm
 from torchmocap.motion.index import brute_force_distances
-from torchmocap.recognize.activity import UNKNOWN, ActivityRecognizer, motion_features
+from torchmocap.motion.snippets import motion_features
+from torchmocap.recognize import hmm
+from torchmocap.recognize.activity import UNKNOWN, ActivityRecognizer
 from torchmocap.recognize.report import classification_report, plot_confusion
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -130,8 +131,8 @@ def test_motion_features_recognise_the_same_motion_in_another_posture(model):
     raw snippets loses most frames to other classes or unknown, the motion features label them
     as well as without the lean."""
     import torch
-
     from _activities import activity_poses
+
     from torchmocap.motion.snippets import JointTrack
 
     def track(order, lean, heading):
@@ -262,8 +263,8 @@ def test_kitchen_tracks_video_sequences_first(model, tmp_path):
     """`kitchen --track`: two labelled synthetic scenes are tracked as work units (local pool),
     then recognised leave-one-out on the tracked poses; a re-run reuses the finished tracks."""
     import torch
-
     from _activities import activity_poses
+
     from torchmocap.recognize.kitchen import run_kitchen
     from torchmocap.sim.motion import Motion
     from torchmocap.sim.scene import SceneOptions, write_scene

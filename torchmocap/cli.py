@@ -293,9 +293,13 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--learn", action="store_true",
                    help="grow the motion graph (--graph, or an empty one) from the uninformed frames while "
                    "tracking and write it to OUT/motion_graph.npz")
+    t.add_argument("--match-features", choices=["motion", "snippet"], default="motion",
+                   help="what a graph vertex is matched on: 'motion' (each joint's motion about its mean over "
+                   "the snippet, plus that mean posture) or 'snippet' (eq 6.5 on the raw snippets, the thesis) "
+                   "(default: %(default)s; see the README)")
     t.add_argument("--match-radius", type=float,
-                   help="metres within which a graph vertex matches the recent motion (default: 0.10, "
-                   "twice the thesis's eps_sn; see the README)")
+                   help="metres within which a graph vertex matches the recent motion, in the distance of "
+                   "--match-features (default: 0.05, the thesis's eps_sn, for motion; 0.10 for snippet)")
     t.add_argument("--successor-poses", action="store_true",
                    help="predict the successors' own joint angles (the thesis) instead of the current "
                    "angles plus the successors' change (default)")
@@ -498,7 +502,8 @@ def main(argv: list[str] | None = None) -> int:
                                   appearance_refresh=args.appearance_refresh, colour_term=args.colour_term,
                                   proposal=args.proposal, proposal_informs=args.proposal_informs,
                                   person=args.person, exclude=tuple(args.exclude),
-                                  match_radius=args.match_radius, joint_motion=not args.successor_poses,
+                                  match_radius=args.match_radius, match_features=args.match_features,
+                                  joint_motion=not args.successor_poses,
                                   score_scale=args.score_scale, informed_scale=args.informed_scale,
                                   recovery=args.recovery, recovery_trigger=args.recovery_trigger)
             print(f"tracked {s.frames} frames into {s.out}"

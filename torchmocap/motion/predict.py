@@ -36,9 +36,12 @@ from ..body import BodyModel
 from ..body.rotations import euler_to_matrix, matrix_to_euler
 from ..errors import InputError
 from .graph import MotionGraph
-from .snippets import SnippetHistory, null_pelvis_rotation, pelvis_offsets
+from .index import SnippetIndex
+from .snippets import SnippetHistory, motion_features, null_pelvis_rotation, pelvis_offsets
 
 MODES = ("uninformed", "informed", "still")
+#: default match radius (m) of each kind of match features (PredictionSettings)
+MATCH_RADIUS = {"motion": 0.05, "snippet": 0.10}
 
 
 @dataclass(frozen=True)
@@ -46,9 +49,16 @@ class PredictionSettings:
     """depth: successors per match (3); max_matches: nearest matches used (8); delay: seconds
     before a new vertex joins the graph (2); still_pixels: changed mask pixels per camera below
     which a frame counts as no motion, at 384x288 (30; scaled with the image area);
-    match_radius: metres within which a vertex matches the current snippet (default 0.10, twice
-    the thesis's eps_sn: measured on CMU 13_30 with a graph of tracked 13_29, 5 cm matched
-    0.2-2 % of the frames, 10 cm 48-72 % (two tracks of 13_29); None: the graph's eps_sn);
+    match_features: what the match compares, ``"motion"`` (default: the snippets'
+    :func:`~.snippets.motion_features`, each joint's motion about its mean over the snippet plus
+    that mean posture) or ``"snippet"`` (eq 6.5 on the raw snippets, the thesis);
+    match_radius: metres within which a vertex matches the current snippet, in the distance of
+    ``match_features`` (None: 0.05 = the thesis's eps_sn for ``"motion"``, 0.10 for
+    ``"snippet"``).  Measured on CMU 13_30 with a graph of tracked 13_29: raw snippets within
+    5 cm matched 0.2-2 % of the frames, within 10 cm 48-72 % (two tracks of 13_29); a
+    prediction carries the current joint angles plus the successor's change (``joint_motion``),
+    so a posture difference between the match and the current pose does not enter it, and
+    motion features within 5 cm matched 86 % (README: informed prediction);
     joint_motion: the joint angles of a prediction are the current
     ones plus the change from the match to its successor (True), or the successor's own (False,
     the thesis: eq 6.11 moves the pelvis only)."""
@@ -57,8 +67,15 @@ class PredictionSettings:
     max_matches: int = 8
     delay: float = 2.0
     still_pixels: float = 30.0
-    match_radius: float | None = 0.10
+    match_features: str = "motion"
+    match_radius: float | None = None
     joint_motion: bool = True
+
+    def radius(self) -> float:
+        """The match radius in use (``match_radius`` or the default of ``match_features``)."""
+        if self.match_features not in MATCH_RADIUS:
+            raise InputError(f"match_features must be one of {tuple(MATCH_RADIUS)}, got {self.match_features!r}")
+        return MATCH_RADIUS[self.match_features] if self.match_radius is None else float(self.match_radius)
 
 
 class MotionPredictor:
@@ -80,6 +97,8 @@ class MotionPredictor:
         self.fps = float(fps)
         self.learn = bool(learn)
         self.settings = settings or PredictionSettings()
+        self._radius = self.settings.radius()
+        self._motion_index: SnippetIndex | None = None   # motion features of the graph's vertices
         self.seq = graph.new_sequence(name, fps) if learn else None
         null = null_pelvis_rotation(model)          # the rest orientation B of the pelvis
         self._base = torch.from_numpy(null)
@@ -113,8 +132,7 @@ class MotionPredictor:
         empty = (torch.empty(0, 87, dtype=torch.float64), np.empty(0, np.int64))
         if q is None or len(self.graph) == 0:
             return empty
-        r = self.settings.match_radius or self.graph.settings.eps_sn
-        idx, _ = self.graph.index.radius(q, r)
+        idx, _ = self._matches(q)
         if len(idx) == 0:
             return empty
         match, src = [], []
@@ -123,6 +141,21 @@ class MotionPredictor:
                 match.append(int(v))
                 src.append(w)
         return self.align(current, np.array(match), np.array(src)), np.array(src, np.int64)
+
+    def _matches(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(index, dist)`` of the vertices within the match radius of snippet ``q``, nearest
+        first; the motion-feature index follows the graph as it grows."""
+        if self.settings.match_features == "snippet":
+            return self.graph.index.radius(q, self._radius)
+        s, n = self.graph.settings.s, len(self.graph)
+        if self._motion_index is None:
+            self._motion_index = SnippetIndex((s + 1) * q.size // s)
+        have = len(self._motion_index)
+        if have < n:
+            self._motion_index.add(motion_features(self.graph.index.data[have:n], s, 1.0), rebuild=n - have == 1)
+            if n - have > 1:
+                self._motion_index.rebuild()
+        return self._motion_index.radius(motion_features(q[None], s, 1.0)[0], self._radius)
 
     def align(self, current: torch.Tensor, match: np.ndarray, target: np.ndarray) -> torch.Tensor:
         """Eq 6.11: ``(P, 87)`` the poses of the vertices ``target (P,)`` moved by the pelvis

@@ -254,6 +254,19 @@ def track_snippets(track: JointTrack, s: int = 7, min_move: float = 0.02,
     return kept, snips, frame_vertex
 
 
+def motion_features(snippets: np.ndarray, s: int, posture_weight: float) -> np.ndarray:
+    """``(n, (s + 1) * 84)`` features of flat snippets ``(n, s * 84)``: every
+    joint's positions relative to its mean over the snippet (the motion), followed by
+    ``posture_weight`` times that mean (the posture).  Eq 6.5 over these is
+    ``(sum_t |dc_t| + w |dm|) / (s + 1)`` per joint, where eq 6.5 over the raw snippet adds the
+    posture difference ``dm`` into every one of the s poses.  Activity recognition
+    (``features="motion"``) and the informed prediction's matching (``match_features``) use
+    them: they compare how a body moves more than how it is held."""
+    x = np.asarray(snippets, np.float64).reshape(len(snippets), s, -1)
+    mean = x.mean(1, keepdims=True)
+    return np.concatenate([x - mean, posture_weight * mean], 1).reshape(len(x), -1)
+
+
 def snippet_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Eq 6.5: the mean Euclidean distance (m) between corresponding joints of two snippets
     (flat ``(s * 28 * 3,)`` vectors).  The obvious reference of the fast index metric."""

@@ -41,7 +41,13 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from ..errors import InputError
 from ..motion.graph import GraphSettings, MotionGraph
 from ..motion.index import SnippetIndex
-from ..motion.snippets import JointTrack, SnippetHistory, pelvis_offsets, track_snippets
+from ..motion.snippets import (
+    JointTrack,
+    SnippetHistory,
+    motion_features,
+    pelvis_offsets,
+    track_snippets,
+)
 from . import hmm
 
 UNKNOWN = "unknown"
@@ -50,17 +56,6 @@ FEATURES = ("snippet", "motion")
 #: the unknown threshold (in eps_sn) of each kind of features when ``relax`` is not given
 DEFAULT_RELAX = {"snippet": 2.0, "motion": 1.0}
 DEFAULT_STREAM = "label"
-
-
-def motion_features(snippets: np.ndarray, s: int, posture_weight: float) -> np.ndarray:
-    """``(n, (s + 1) * 84)`` recognition features of flat snippets ``(n, s * 84)``: every
-    joint's positions relative to its mean over the snippet (the motion), followed by
-    ``posture_weight`` times that mean (the posture).  Eq 6.5 over these is
-    ``(sum_t |dc_t| + w |dm|) / (s + 1)`` per joint, where eq 6.5 over the raw snippet adds the
-    posture difference ``dm`` into every one of the s poses."""
-    x = np.asarray(snippets, np.float64).reshape(len(snippets), s, -1)
-    mean = x.mean(1, keepdims=True)
-    return np.concatenate([x - mean, posture_weight * mean], 1).reshape(len(x), -1)
 
 
 def _as_streams(y, n: int, name: str) -> dict[str, np.ndarray]:

@@ -96,6 +96,7 @@ class TrackOptions:
     learn: bool = False
     low_variance: bool = False
     match_radius: float | None = None
+    match_features: str = "motion"
     score_scale: float = 1.0
     informed_scale: float = 0.5
     recovery: float = 0.0
@@ -233,8 +234,8 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
         from ..motion.predict import MotionPredictor, PredictionSettings
         graph = load_graph(opts.graph) if opts.graph else MotionGraph()
         predictor = MotionPredictor(graph, model, data.fps, learn=opts.learn, name=str(dataset),
-                                    settings=PredictionSettings(**({} if opts.match_radius is None else
-                                                                   {"match_radius": opts.match_radius}),
+                                    settings=PredictionSettings(match_features=opts.match_features,
+                                                                match_radius=opts.match_radius,
                                                                 joint_motion=opts.joint_motion))
     tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
                       backend=opts.backend, predictor=predictor, score_scale=opts.score_scale,
