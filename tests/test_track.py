@@ -307,6 +307,29 @@ def test_resume_refuses_other_settings(scene, tmp_path):
     track(scene, tmp_path / "r", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=2), progress=False)
     with pytest.raises(InputError, match="other settings"):
         track(scene, tmp_path / "r", TrackOptions(preset="apf", stop=2), resume=True, progress=False)
+    with pytest.raises(InputError, match="other settings"):
+        track(scene, tmp_path / "r", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=2, recovery=3.0),
+              resume=True, progress=False)
+
+
+def test_resume_accepts_runs_of_older_versions(scene, tmp_path):
+    """A run written before an option existed resumes when the option's value gives the older
+    behaviour (recovery off); matching options do not matter to a run without a motion model,
+    but do to one with a graph (older runs matched raw snippets)."""
+    opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=3)
+    track(scene, tmp_path / "r", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=2), progress=False)
+    meta = json.loads((tmp_path / "r" / "track.json").read_text())
+    for k in ("match_features", "recovery", "recovery_trigger"):
+        del meta["options"][k]
+    meta["options"]["stop"] = 3
+    meta["frames"] = [0, 3]
+    (tmp_path / "r" / "track.json").write_text(json.dumps(meta))
+    assert track(scene, tmp_path / "r", opts, resume=True, progress=False).resumed_from == 2
+    from torchmocap.track.run import _effective
+    old = {**opts.to_json(), "graph": "g.npz"}
+    del old["match_features"]
+    assert _effective(old) != _effective({**opts.to_json(), "graph": "g.npz"})
+    assert _effective(old) == _effective({**opts.to_json(), "graph": "g.npz", "match_features": "snippet"})
 
 
 def test_empty_foreground_holds_the_last_pose(scene, tmp_path):

@@ -133,6 +133,24 @@ def _atomic_json(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
+#: options added since runs were first written, with the values that give the older behaviour
+LEGACY_OPTIONS = {"match_features": "snippet", "recovery": 0.0, "recovery_trigger": 1.4}
+#: options that only matter to runs with a motion model
+MOTION_OPTIONS = ("match_features", "match_radius", "joint_motion")
+
+
+def _effective(options: dict | None) -> dict | None:
+    """A run's options as far as they decide its result: options missing from runs of older
+    versions take their older behaviour, and matching options are dropped from runs without a
+    motion model (graph, learning or neural proposals); ``--resume`` compares these."""
+    if options is None:
+        return None
+    out = {**LEGACY_OPTIONS, **options}
+    if not (out.get("graph") or out.get("learn") or out.get("proposal")):
+        out = {k: v for k, v in out.items() if k not in MOTION_OPTIONS}
+    return out
+
+
 def _save_state(path: Path, frame: int, tracker: Tracker) -> None:
     p = tracker.particles
     tmp = path.with_name("state.tmp.npz")
@@ -273,7 +291,7 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
     rows: list[dict] = []
     if resume and (out / "track.json").exists():
         old = json.loads((out / "track.json").read_text())
-        if old.get("options") != meta["options"] or old.get("dataset") != meta["dataset"]:
+        if _effective(old.get("options")) != _effective(meta["options"]) or old.get("dataset") != meta["dataset"]:
             raise InputError(f"{out} holds a run with other settings; resume needs the same dataset and options")
         rows = _read_frames(frames_path)
         if rows:
