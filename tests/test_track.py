@@ -279,22 +279,6 @@ def test_resume_gives_the_uninterrupted_result(scene, tmp_path, monkeypatch):
         assert (tmp_path / "cut" / f).exists()
 
 
-def test_resume_restores_the_recovery_reference(scene, tmp_path, monkeypatch):
-    """A hair trigger makes the recovery search run on many frames; the resumed run rebuilds
-    its reference (the last frames' relative errors) from frames.jsonl and gives the
-    uninterrupted poses."""
-    opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=10, recovery=3.0, recovery_trigger=1.01)
-    full = track(scene, tmp_path / "full", opts, progress=False)
-    stats = (tmp_path / "full" / "stats.csv").read_text()
-    assert stats.count("recovery") >= 2
-    summary = json.loads((tmp_path / "full" / "summary.json").read_text())
-    assert summary["recovery_frames"] == stats.count("recovery") and summary["flagged_frames"] == 0
-    _interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=7)
-    track(scene, tmp_path / "cut", opts, resume=True, progress=False)
-    assert full.frames == 10
-    assert np.array_equal(np.load(tmp_path / "full" / "poses.npz")["poses"], np.load(tmp_path / "cut" / "poses.npz")["poses"])
-
-
 def test_resume_after_a_rough_start_skips_the_heading_search(scene, tmp_path, monkeypatch):
     opts = TrackOptions(init="default", preset="bihs_fast", particles_scale=0.3, stop=3)
     full = np.load(track(scene, tmp_path / "full", opts, progress=False).out / "poses.npz")["poses"]
@@ -308,19 +292,17 @@ def test_resume_refuses_other_settings(scene, tmp_path):
     with pytest.raises(InputError, match="other settings"):
         track(scene, tmp_path / "r", TrackOptions(preset="apf", stop=2), resume=True, progress=False)
     with pytest.raises(InputError, match="other settings"):
-        track(scene, tmp_path / "r", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=2, recovery=3.0),
+        track(scene, tmp_path / "r", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=2, score_scale=0.5),
               resume=True, progress=False)
 
 
 def test_resume_accepts_runs_of_older_versions(scene, tmp_path):
-    """A run written before an option existed resumes when the option's value gives the older
-    behaviour (recovery off); matching options do not matter to a run without a motion model,
-    but do to one with a graph (older runs matched raw snippets)."""
+    """A run written before an option existed resumes: matching options do not matter to a run
+    without a motion model, but do to one with a graph (older runs matched raw snippets)."""
     opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=3)
     track(scene, tmp_path / "r", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=2), progress=False)
     meta = json.loads((tmp_path / "r" / "track.json").read_text())
-    for k in ("match_features", "recovery", "recovery_trigger"):
-        del meta["options"][k]
+    del meta["options"]["match_features"]
     meta["options"]["stop"] = 3
     meta["frames"] = [0, 3]
     (tmp_path / "r" / "track.json").write_text(json.dumps(meta))
@@ -544,34 +526,3 @@ def test_track_either_person_of_a_two_person_scene(model, tmp_path):
     assert all(b < a for a, b in zip(*fg)) and r0x.errors["mean"] < 40
     with pytest.raises(InputError, match="not a finished track"):
         track(sc, tmp_path / "p0y", TrackOptions(**opts, exclude=(str(tmp_path),)), progress=False)
-
-
-def test_recovery_search_brings_back_a_lost_arm(scene, model, space):
-    """The left upper arm knocked 1.2 rad off (every particle) after a few tracked frames, as
-    when the sampler loses a limb: the frame's relative error jumps past the trigger, the
-    recovery search (the full sampler, sigma x 3) runs and puts the arm back far closer than the
-    plain sampler does; frames without a jump never run it."""
-    sc = read_scene(scene)
-    cfg = load_sampler("bihs_fast", space)
-    arm = [model.tables.part_index(p) for p in ("UAL", "HAL")]
-    with pytest.raises(InputError, match="recovery"):
-        Tracker(sc.cameras, model, space, cfg, sc.fps, sc.poses[0], recovery=-1.0)
-
-    def run(recovery: float):
-        tr = Tracker(sc.cameras, model, space, cfg, sc.fps, sc.poses[0], seed=0, recovery=recovery)
-        tr.start(space.from_full(sc.poses[:1])[0])
-        before = [tr.track(t, sc.foreground(t)).flags for t in range(8)]
-        x = tr.particles.x.clone()
-        x[:, space.names.index("OAL.rb")] += 1.2
-        tr.particles = ParticleSet(x, tr.particles.errors, tr.particles.log_w)
-        r = tr.track(8, sc.foreground(8))
-        err = float((model(r.pose[None]).translations[0, arm] - sc.joints[8, arm]).norm(dim=-1).max())
-        return before, r, err
-
-    _, plain, e_plain = run(0.0)
-    before, rec, e_rec = run(3.0)
-    assert not any(before) and not plain.flags
-    assert rec.flags == ["recovery", "recovered"]
-    assert rec.evaluations == 2 * plain.evaluations == 2 * cfg.evaluations
-    assert rec.shape_error < plain.shape_error
-    assert e_plain > 0.12 and e_rec < 0.6 * e_plain

@@ -314,13 +314,6 @@ def _parser() -> argparse.ArgumentParser:
                    help="the same for informed and still frames (and every frame of --low-variance), whose "
                    "low-variance search starts from the graph's predictions (default 0.5; see the README "
                    "for what each scale costs in accuracy)")
-    t.add_argument("--recovery", type=float, default=0.0,
-                   help="recovery search for lost limbs: a frame whose relative shape error exceeds "
-                   "--recovery-trigger x the median of the last 25 frames runs the full sampler again with the "
-                   "motion model's sigma times RECOVERY and keeps the better fit (flags recovery/recovered in "
-                   "stats.csv; 0 = off; default: %(default)s)")
-    t.add_argument("--recovery-trigger", type=float, default=1.4,
-                   help="error ratio to the recent median that starts the recovery search (default: %(default)s)")
 
     lg = sub.add_parser("learn", help="build or extend a motion graph from tracked pose files",
                         description="Learn a spatio-temporal neighbourhood graph (thesis 6.1.1) from "
@@ -504,8 +497,7 @@ def main(argv: list[str] | None = None) -> int:
                                   person=args.person, exclude=tuple(args.exclude),
                                   match_radius=args.match_radius, match_features=args.match_features,
                                   joint_motion=not args.successor_poses,
-                                  score_scale=args.score_scale, informed_scale=args.informed_scale,
-                                  recovery=args.recovery, recovery_trigger=args.recovery_trigger)
+                                  score_scale=args.score_scale, informed_scale=args.informed_scale)
             print(f"tracked {s.frames} frames into {s.out}"
                   + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
                   + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "

@@ -48,8 +48,6 @@ from .particles import ParticleSet
 from .tracker import LOW_VARIANCE, FrameResult, Tracker, rough_initial_poses
 
 INIT_CHOICES = ("dataset", "default")
-#: frame flags of the recovery search (informational: not counted as flagged frames)
-RECOVERY_FLAGS = ("recovery", "recovered")
 BODY_CHOICES = ("dataset", "mean")
 
 
@@ -73,8 +71,7 @@ class TrackOptions:
     exclude: finished tracks of the other people, whose silhouettes are removed and blocked
     (:class:`.environment.OtherPeople`).  score_scale, informed_scale: image scales at which
     uninformed frames and informed and still frames (and every frame of the low_variance
-    control) score their particles (:class:`.tracker.Tracker`).  recovery, recovery_trigger:
-    the recovery search for lost limbs (:class:`.tracker.Tracker`; recovery 0 = off).
+    control) score their particles (:class:`.tracker.Tracker`).
     """
 
     preset: str = "bihs"
@@ -99,8 +96,6 @@ class TrackOptions:
     match_features: str = "motion"
     score_scale: float = 1.0
     informed_scale: float = 0.5
-    recovery: float = 0.0
-    recovery_trigger: float = 1.4
     joint_motion: bool = True
     ignore_blocking: bool = False
     environment: bool = False
@@ -134,7 +129,7 @@ def _atomic_json(path: Path, data: dict) -> None:
 
 
 #: options added since runs were first written, with the values that give the older behaviour
-LEGACY_OPTIONS = {"match_features": "snippet", "recovery": 0.0, "recovery_trigger": 1.4}
+LEGACY_OPTIONS = {"match_features": "snippet"}
 #: options that only matter to runs with a motion model
 MOTION_OPTIONS = ("match_features", "match_radius", "joint_motion")
 
@@ -257,8 +252,7 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
                                                                 joint_motion=opts.joint_motion))
     tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
                       backend=opts.backend, predictor=predictor, score_scale=opts.score_scale,
-                      informed_scale=opts.informed_scale, recovery=opts.recovery,
-                      recovery_trigger=opts.recovery_trigger)
+                      informed_scale=opts.informed_scale)
     if opts.low_variance:          # the control searches every frame as informed frames are searched
         tracker.scales["uninformed"] = opts.informed_scale
     if opts.proposal:
@@ -309,8 +303,7 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
                     previous = env.layers(data.images(rows[-1]["frame"]), previous, blk)[0]
             tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
                             torch.from_numpy(st["last"]), previous,
-                            [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows],
-                            [r["shape_error"] / r["foreground"] for r in rows if r["foreground"]])
+                            [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows])
     out.mkdir(parents=True, exist_ok=True)
     _atomic_json(out / "track.json", meta)
     if predictor is not None and opts.learn:
@@ -411,8 +404,7 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
     secs = np.array([r["seconds"] for r in rows])
     evals = np.array([r["evaluations"] for r in rows])
     summary = TrackSummary(out, len(rows), 0, float(np.median(secs[1:] if len(secs) > 1 else secs)),
-                           float(evals.mean()), None, sum(1 for r in rows if set(r["flags"]) - set(RECOVERY_FLAGS)),
-                           mode_summary(rows))
+                           float(evals.mean()), None, sum(1 for r in rows if r["flags"]), mode_summary(rows))
     if isinstance(data, SceneData):
         from ..evaluate.metrics import joint_errors, summarise
         from ..evaluate.plots import plot_errors
@@ -430,7 +422,6 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
                                         "evaluations_per_frame": summary.evaluations_per_frame,
                                         "seconds_per_frame_mean": float(secs.mean()),
                                         "flagged_frames": summary.flagged, "modes": summary.modes,
-                                        **{f"{k}_frames": sum(1 for r in rows if k in r["flags"]) for k in RECOVERY_FLAGS},
                                         "joint_errors_mm": summary.errors})
     _atomic_json(out / "track.json", {**meta, "complete": complete and len(rows) == meta["frames"][1] - meta["frames"][0]})
     return summary

@@ -32,14 +32,6 @@ from .sampler import Sampler
 #: motion (a sixth of the particles and of the variance)
 LOW_VARIANCE = (1 / 4, 1 / 2, 0.4)
 STILL = (1 / 6, 6 ** -0.5, 0.4)
-#: frames of relative shape error the recovery search compares a frame with, and how many it
-#: needs before it compares at all
-RECOVERY_WINDOW = 25
-RECOVERY_MIN_HISTORY = 5
-#: the share of the frame's shape error the recovery search must remove for its pose to be kept
-#: (a wider search fits silhouettes a little better without being closer to the body: kept on
-#: any improvement it cost joint accuracy on the CMU sessions, see the README)
-RECOVERY_MARGIN = 0.1
 
 
 @dataclass
@@ -50,8 +42,7 @@ class FrameResult:
     evaluations: particle evaluations spent; seconds: wall time of the frame.
     shape_error: e_s of the estimate (pixels, all cameras); foreground: COUNT(I_F) over cameras.
     flags: e.g. ``"empty"`` (no foreground in any camera: the last pose is held),
-    ``"empty_camera"`` (some camera saw no foreground), ``"recovery"`` (the recovery search
-    ran) and ``"recovered"`` (its result was kept).
+    ``"empty_camera"`` (some camera saw no foreground).
     mode: ``"uninformed"`` (the full sampler), ``"informed"`` (predictions of a motion graph,
     then the low-variance sampler) or ``"still"`` (no motion: the minimal sampler), thesis Alg 6.1.
     """
@@ -130,19 +121,11 @@ class Tracker:
             area is) and the cameras scaled.  At 0.5 a particle costs about half as much to
             score.  The graph's predictions and the reported shape error are scored at full
             resolution.  Not applied with the colour term.
-        recovery, recovery_trigger: the recovery search for lost limbs (0 = off).  A frame
-            whose relative shape error (e_s / foreground pixels) exceeds ``recovery_trigger``
-            times the median of the last 25 frames' runs the full sampler once more from its
-            particle set with the motion model's sigma times ``recovery``, and keeps the result
-            if it removes at least 10 % of the shape error (flag ``recovered``).  A limb the sampler lost leaves its
-            silhouette unexplained, which raises the error; the wider search can reach it where
-            the motion model's diffusion cannot in one frame.
     """
 
     def __init__(self, cameras: list[Camera], model: BodyModel, space: PoseSpace, sampler: SamplerConfig,
                  fps: float, template: torch.Tensor, *, scale: float = 1.0, seed: int = 0,
-                 backend: str = "numba", predictor=None, score_scale: float = 1.0, informed_scale: float = 1.0,
-                 recovery: float = 0.0, recovery_trigger: float = 1.4):
+                 backend: str = "numba", predictor=None, score_scale: float = 1.0, informed_scale: float = 1.0):
         self.model = model
         self.space = space
         self.template = template.detach().double().clone()
@@ -156,13 +139,6 @@ class Tracker:
         self.samplers = {"uninformed": self.sampler,
                          "informed": Sampler(sampler.scaled(*LOW_VARIANCE), space, parents, sigma),
                          "still": Sampler(sampler.scaled(*STILL), space, parents, sigma)}
-        if recovery < 0 or recovery_trigger <= 1.0:
-            raise InputError(f"recovery must be >= 0 (0 = off) and its trigger > 1, got {recovery} and "
-                             f"{recovery_trigger}")
-        if recovery:
-            self.samplers["recovery"] = Sampler(sampler, space, parents, sigma * float(recovery))
-        self.recovery_trigger = float(recovery_trigger)
-        self._relative_errors: list[float] = []      # of the last RECOVERY_WINDOW frames with foreground
         self._previous_fg = None
         #: the image scale at which each mode's sampler scores (see the class docstring)
         self.scales = {"uninformed": float(score_scale), "informed": float(informed_scale),
@@ -188,14 +164,11 @@ class Tracker:
         self.last = x0[0].clone()
 
     def restore(self, particles: ParticleSet, last: torch.Tensor, previous_foreground=None,
-                estimates: list[torch.Tensor] | None = None, relative_errors: list[float] | None = None) -> None:
+                estimates: list[torch.Tensor] | None = None) -> None:
         """Continue from a saved particle set (see :mod:`.run`); the first-frame search over
         initial hypotheses is already done.  ``previous_foreground``: the last frame's masks
         (for the no-motion test of informed tracking); ``estimates``: the ``(D,)`` estimates
-        of the finished frames, which rebuild the neural proposal's snippet history;
-        ``relative_errors``: e_s / foreground of the finished frames with foreground (the
-        recovery search's reference)."""
-        self._relative_errors = [float(v) for v in (relative_errors or [])][-RECOVERY_WINDOW:]
+        of the finished frames, which rebuild the neural proposal's snippet history."""
         self.particles = particles
         self.hypotheses = None
         self.last = last.double()
@@ -234,7 +207,7 @@ class Tracker:
         if (obs.n_foreground == 0).any():
             flags.append("empty_camera")
         evaluations = 0
-        mode, winner, err = "uninformed", None, 0
+        mode, winner = "uninformed", None
         if n_fg == 0:
             flags = ["empty"]
         else:
@@ -255,17 +228,15 @@ class Tracker:
             elif self.predictor is not None:
                 mode, winner = self._inform(foreground, score)
             sampler = self.samplers[mode]
-            step_score = self._mode_score(mode, foreground, blocking, obs, colour, score)
+            step_score = score
+            if self.scales[mode] != 1.0 and colour is None:
+                r = self.renderer_at(self.scales[mode])
+                step_score = FrameScore(self, r.observe(resize_masks(foreground, r.sizes), None if blocking is None
+                                                        else resize_masks(blocking, r.sizes)), renderer=r)
             for _ in range(max(1, refine)):
                 self.particles = sampler.step(self.particles, step_score, gen)
             self.last = sampler.estimate(self.particles)
             evaluations = score.evaluations + (step_score.evaluations if step_score is not score else 0)
-            err = int(self.score(self.last[None], obs)[0])
-            if "recovery" in self.samplers:
-                err, n = self._recover(err, n_fg, obs, gen, flags,
-                                       lambda: self._mode_score("uninformed", foreground, blocking, obs, colour))
-                evaluations += n
-            self._relative_errors = (self._relative_errors + [err / n_fg])[-RECOVERY_WINDOW:]
         reduced = self.last.clone()
         pose = self.space.to_full(reduced[None], self.template)[0]
         if self.predictor is not None:
@@ -274,34 +245,9 @@ class Tracker:
             self._previous_fg = [np.asarray(f, bool) for f in foreground]
         if self.proposal is not None:
             self.proposal.observe(reduced)
+        err = int(self.score(reduced[None], obs)[0]) if n_fg else 0
         return FrameResult(frame, pose, reduced, evaluations, time.perf_counter() - t0, err, n_fg, flags,
                            mode if n_fg else "uninformed")
-
-    def _mode_score(self, mode: str, foreground, blocking, obs, colour, full: "FrameScore | None" = None) -> "FrameScore":
-        """The score function of ``mode``'s sampler: at its image scale (:attr:`scales`), or
-        ``full`` (a new full-resolution one if None) at scale 1 or with the colour term."""
-        if self.scales[mode] == 1.0 or colour is not None:
-            return full if full is not None else FrameScore(self, obs, colour)
-        r = self.renderer_at(self.scales[mode])
-        return FrameScore(self, r.observe(resize_masks(foreground, r.sizes), None if blocking is None
-                                          else resize_masks(blocking, r.sizes)), renderer=r)
-
-    def _recover(self, err: int, n_fg: int, obs, generator, flags: list, make_score) -> tuple[int, int]:
-        """The recovery search (class docstring), scored by ``make_score()`` (the uninformed
-        mode's score function): returns the frame's shape error after it and the evaluations
-        it spent."""
-        ref = self._relative_errors
-        if len(ref) < RECOVERY_MIN_HISTORY or err / n_fg <= self.recovery_trigger * float(np.median(ref)):
-            return err, 0
-        sampler, score = self.samplers["recovery"], make_score()
-        p = sampler.step(self.particles, score, generator)
-        est = sampler.estimate(p)
-        e = int(self.score(est[None], obs)[0])
-        flags.append("recovery")
-        if e < (1.0 - RECOVERY_MARGIN) * err:
-            self.particles, self.last, err = p, est, e
-            flags.append("recovered")
-        return err, score.evaluations
 
     def _inform(self, foreground, score) -> tuple[str, int | None]:
         """Alg 6.1 lines 1-15: the mode of this frame and, for informed frames, the particle
