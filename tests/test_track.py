@@ -302,7 +302,8 @@ def test_resume_accepts_runs_of_older_versions(scene, tmp_path):
     opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=3)
     track(scene, tmp_path / "r", TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=2), progress=False)
     meta = json.loads((tmp_path / "r" / "track.json").read_text())
-    del meta["options"]["match_features"]
+    for k in ("match_features", "score_scale"):                # options newer than the run
+        del meta["options"][k]
     meta["options"]["stop"] = 3
     meta["frames"] = [0, 3]
     (tmp_path / "r" / "track.json").write_text(json.dumps(meta))

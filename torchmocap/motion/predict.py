@@ -42,6 +42,8 @@ from .snippets import SnippetHistory, motion_features, null_pelvis_rotation, pel
 MODES = ("uninformed", "informed", "still")
 #: default match radius (m) of each kind of match features (PredictionSettings)
 MATCH_RADIUS = {"motion": 0.05, "snippet": 0.10}
+#: weight of the mean posture in the motion features that matches compare
+MATCH_POSTURE_WEIGHT = 1.0
 
 
 @dataclass(frozen=True)
@@ -152,10 +154,11 @@ class MotionPredictor:
             self._motion_index = SnippetIndex((s + 1) * q.size // s)
         have = len(self._motion_index)
         if have < n:
-            self._motion_index.add(motion_features(self.graph.index.data[have:n], s, 1.0), rebuild=n - have == 1)
+            self._motion_index.add(motion_features(self.graph.index.data[have:n], s, MATCH_POSTURE_WEIGHT),
+                                   rebuild=n - have == 1)
             if n - have > 1:
                 self._motion_index.rebuild()
-        return self._motion_index.radius(motion_features(q[None], s, 1.0)[0], self._radius)
+        return self._motion_index.radius(motion_features(q[None], s, MATCH_POSTURE_WEIGHT)[0], self._radius)
 
     def align(self, current: torch.Tensor, match: np.ndarray, target: np.ndarray) -> torch.Tensor:
         """Eq 6.11: ``(P, 87)`` the poses of the vertices ``target (P,)`` moved by the pelvis

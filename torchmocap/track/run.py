@@ -129,7 +129,7 @@ def _atomic_json(path: Path, data: dict) -> None:
 
 
 #: options added since runs were first written, with the values that give the older behaviour
-LEGACY_OPTIONS = {"match_features": "snippet"}
+LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0}
 #: options that only matter to runs with a motion model
 MOTION_OPTIONS = ("match_features", "match_radius", "joint_motion")
 
