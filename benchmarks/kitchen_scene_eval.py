@@ -26,6 +26,9 @@ Runs BIHS (initialised from the ground truth of the first frame) per seed on
                                  person tracked on their own (--person P), the other filtered by
                                  the appearance model as a dynamic object; then a second round in
                                  which each excludes the other's first-round track (--exclude)
+  two people, person P, joint tracking, environment model   both people tracked together
+                                 (--people 0 1): frame by frame, each without the other's
+                                 silhouette at the other's latest estimate (one pass, no rounds)
   kitchen, perfect dynamic-object filter    the control: eqs 5.7-5.9 with the scene's true
                                  dynamic-object pixels in place of I_H (what a flawless appearance
                                  model would give; the rest of the error is the information the
@@ -87,6 +90,16 @@ def _row(label: str, per_seed: list[dict]) -> dict:
            "seconds_per_frame": float(np.mean([p["seconds_per_frame"] for p in per_seed]))}
     print(json.dumps({k: v for k, v in row.items() if k != "per_seed"}), flush=True)
     return row
+
+
+def _seed_result(out: Path, seed: int, scene_path: Path, environment: bool, label: str, curves: dict) -> dict:
+    """One seed's figures of a finished run (seed 0's error curves go into ``curves``)."""
+    s = json.loads((out / "summary.json").read_text())
+    if seed == 0:
+        e = np.loadtxt(out / "errors.csv", delimiter=",", skiprows=1)
+        curves[label] = (e[:, 1], e[:, 2])
+    return {"seed": seed, "seconds_per_frame": s["seconds_per_frame_median"],
+            "door_pixels_human": door_leak(out, scene_path) if environment else None, **s["joint_errors_mm"]}
 
 
 def scene(name: str, kitchen: bool, duration: float, second: bool = False) -> Path:
@@ -197,13 +210,16 @@ def main() -> None:
             opts = options(seed, args.duration) if callable(options) else options
             if not complete(out, "track.json"):                   # a finished run is reused as it is
                 api.track_dataset(scenes[which], out, preset="bihs", seed=seed, resume=True, **opts)
-            s = json.loads((out / "summary.json").read_text())
-            e = np.loadtxt(out / "errors.csv", delimiter=",", skiprows=1)
-            if seed == 0:
-                curves[label] = (e[:, 1], e[:, 2])
-            leak = door_leak(out, scenes[which]) if opts.get("environment") else None
-            per_seed.append({"seed": seed, "seconds_per_frame": s["seconds_per_frame_median"],
-                             "door_pixels_human": leak, **s["joint_errors_mm"]})
+            per_seed.append(_seed_result(out, seed, scenes[which], opts.get("environment"), label, curves))
+        rows.append(_row(label, per_seed))
+    for p in (0, 1):                       # both people tracked together, one run per seed
+        label = f"two people, person {p}, joint tracking, environment model"
+        per_seed = []
+        for seed in range(args.seeds):
+            out = _run_dir("two people, joint tracking, environment model", seed, args.duration)
+            if not complete(out / f"person{p}", "track.json"):
+                api.track_people(scenes["two"], out, (0, 1), preset="bihs", seed=seed, resume=True, environment=True)
+            per_seed.append(_seed_result(out / f"person{p}", seed, scenes["two"], True, label, curves))
         rows.append(_row(label, per_seed))
     rows.append(_row("kitchen, perfect dynamic-object filter", [
         perfect_filter(scenes["kitchen"], OUT / "runs" / f"{args.duration:g}s" / f"perfect_filter_seed{seed}", seed)

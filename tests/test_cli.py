@@ -126,7 +126,7 @@ def test_kitchen_scene_is_a_tum_layout_sequence(tmp_path, capsys):
     assert main(["scene", str(tmp_path / "k2"), "--frames", "4", "--size", "96x72", "--labels", str(bad)]) == 2
 
 
-def test_scene_with_a_second_person_from_mocap(tmp_path):
+def test_scene_with_a_second_person_from_mocap(tmp_path, capsys):
     from conftest import data_file
 
     from torchmocap.io.scene import read_scene
@@ -137,3 +137,11 @@ def test_scene_with_a_second_person_from_mocap(tmp_path):
     s = read_scene(out)
     assert s.people == 2 and len(s.person(1).poses) == len(s)
     assert main(["scene", str(tmp_path / "x"), "--second-person", str(b), "--second-offset", "1"]) == 2
+    # both people tracked together, one result folder each
+    fast = ["--preset", "bihs_fast", "--particles-scale", "0.3"]
+    assert main(["track", str(out), str(tmp_path / "t"), "--people", "0", "1", *fast]) == 0
+    printed = capsys.readouterr().out
+    assert "person 0:" in printed and "person 1:" in printed and printed.count("joint error vs ground truth") == 2
+    assert all((tmp_path / "t" / f"person{p}" / "poses.npz").exists() for p in (0, 1))
+    assert main(["track", str(out), str(tmp_path / "u"), "--people", "0", "1", "--person", "1", *fast]) == 2
+    assert "without --person" in capsys.readouterr().err

@@ -19,7 +19,7 @@ from torchmocap.observe.weights import WeightFunction
 from torchmocap.track import layer_kernels
 from torchmocap.track.config import AnnealStage, BranchStage, available_presets, load_sampler
 from torchmocap.track.particles import ParticleSet, gaussian_noise, systematic_resample, weighted_covariance
-from torchmocap.track.run import TrackOptions, track
+from torchmocap.track.run import TrackOptions, track, track_people
 from torchmocap.track.sampler import RenderSets
 from torchmocap.track.tracker import Tracker, locate_subject
 
@@ -242,8 +242,8 @@ def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, space, pres
     assert torch.equal(a.x, b.x) and torch.equal(a.errors, b.errors) and torch.equal(a.log_w, b.log_w)
 
 
-def _interrupted_run(monkeypatch, scene, out, opts, at_call: int) -> None:
-    """Run ``track`` with Ctrl-C arriving at the ``at_call``-th frame."""
+def _interrupted_run(monkeypatch, scene, out, opts, at_call: int, run=track) -> None:
+    """Run ``track`` (or ``run``) with Ctrl-C arriving at the ``at_call``-th frame."""
     calls = {"n": 0}
     original = Tracker.track
 
@@ -255,7 +255,7 @@ def _interrupted_run(monkeypatch, scene, out, opts, at_call: int) -> None:
 
     monkeypatch.setattr(Tracker, "track", crash)
     with pytest.raises(KeyboardInterrupt):
-        track(scene, out, opts, progress=False)
+        run(scene, out, opts, progress=False)
     monkeypatch.setattr(Tracker, "track", original)
 
 
@@ -527,3 +527,51 @@ def test_track_either_person_of_a_two_person_scene(model, tmp_path):
     assert all(b < a for a, b in zip(*fg)) and r0x.errors["mean"] < 40
     with pytest.raises(InputError, match="not a finished track"):
         track(sc, tmp_path / "p0y", TrackOptions(**opts, exclude=(str(tmp_path),)), progress=False)
+
+
+def test_track_people_together_each_without_the_others_and_resume(model, tmp_path, monkeypatch):
+    """--people: frame by frame, person 0 is tracked without person 1 at their last estimate
+    (the initial pose at frame 0), then person 1 without person 0 at the new one; checked pixel
+    for pixel against the scene's foreground.  An interrupted joint run resumes to the poses of
+    an uninterrupted one, the person that lagged catching up first."""
+    from torchmocap.track.silhouettes import BodySilhouettes
+    motion = Motion(builtin_motion(model, 6), model.lengths, 25.0, "built-in").restricted("tracking")
+    poses = motion.poses.clone()
+    poses[:, 0] += 0.7
+    sc = write_scene(tmp_path / "s", motion, SceneOptions(size=(160, 120)), sheet=False, progress=False,
+                     others=(Motion(poses, model.lengths, 25.0, "built-in, 0.7 m aside"),))
+    opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, people=(0, 1))
+    res = track_people(sc, tmp_path / "full", opts, progress=False)
+    assert set(res) == {0, 1} and all(r.frames == 6 and r.errors["mean"] < 60 for r in res.values())
+    people = json.loads((tmp_path / "full" / "people.json").read_text())
+    assert people["people"] == [0, 1] and people["runs"] == {"0": "person0", "1": "person1"}
+    data = read_scene(sc)
+    rows = {p: [json.loads(x) for x in (tmp_path / "full" / f"person{p}" / "frames.jsonl").read_text().splitlines()]
+            for p in (0, 1)}
+    bodies = {p: BodySilhouettes(BodyModel(lengths=data.person(p).tracking_lengths), data.person(p).tracking_scale,
+                                 data.cameras, 2) for p in (0, 1)}
+    for t in range(6):
+        fg = data.foreground(t)
+        other = {0: torch.tensor(rows[1][t - 1]["pose"]) if t else data.person(1).poses[0],
+                 1: torch.tensor(rows[0][t]["pose"])}
+        for p in (0, 1):
+            q = 1 - p
+            kept = sum(int((f & ~bodies[q].draw(other[p], c)).sum()) for c, f in enumerate(fg))
+            assert rows[p][t]["foreground"] == kept < sum(int(f.sum()) for f in fg)
+    # Ctrl-C in person 1's third frame: person 0 has finished it, person 1 has not
+    _interrupted_run(monkeypatch, sc, tmp_path / "cut", opts, at_call=6, run=track_people)
+    assert [len((tmp_path / "cut" / f"person{p}" / "frames.jsonl").read_text().splitlines()) for p in (0, 1)] == [3, 2]
+    again = track_people(sc, tmp_path / "cut", opts, resume=True, progress=False)
+    assert again[0].resumed_from == 3 and again[1].resumed_from == 2
+    for p in (0, 1):
+        a, b = (np.load(tmp_path / d / f"person{p}" / "poses.npz")["poses"] for d in ("full", "cut"))
+        assert np.array_equal(a, b)
+    for bad, match in (((0,), "two or more different people"), ((1, 1), "two or more different people"),
+                       ((0, 2), "person 2 does not exist")):
+        with pytest.raises(InputError, match=match):
+            track_people(sc, tmp_path / "bad", TrackOptions(people=bad), progress=False)
+    with pytest.raises(InputError, match="exclude each other"):
+        track_people(sc, tmp_path / "bad", TrackOptions(people=(0, 1), person=1), progress=False)
+    with pytest.raises(InputError, match="track_people"):
+        track(sc, tmp_path / "bad", opts, progress=False)
+

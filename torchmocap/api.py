@@ -332,6 +332,17 @@ def track_dataset(dataset: str | Path, out: str | Path, *, frames: str | None = 
     return track(dataset, out, TrackOptions(start=start, stop=stop, **options), resume=resume, progress=progress)
 
 
+def track_people(dataset: str | Path, out: str | Path, people, *, frames: str | None = None, resume: bool = False,
+                 progress: bool = True, **options) -> dict:
+    """Track several people of a synthetic scene together (``torchmocap track --people``), each
+    on the foreground without the others at their latest estimates; one result folder per
+    person, ``out/person<P>``.  Returns ``{person: TrackSummary}``."""
+    from .track.run import TrackOptions, track_people as run_people
+    start, stop = parse_frames(frames)
+    return run_people(dataset, out, TrackOptions(start=start, stop=stop, people=tuple(people), **options),
+                      resume=resume, progress=progress)
+
+
 def read_track_labels(path: str | Path, n: int, fps: float, *, label_fps: float = 120.0,
                       start: float = 0.0) -> dict:
     """Per-frame labels ``{stream: (n,) str}`` for a track of n frames at ``fps``: a TUM-kitchen

@@ -264,8 +264,9 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--appearance-refresh", type=int, default=0, metavar="N",
                    help="with --environment: refine the appearance model from the estimate every N frames "
                    "(default 0: learn from the initial pose only; on the synthetic kitchen, refining every 25 "
-                   "frames let the wood of a counter next to shaded skin creep into the model and cost "
-                   "4 mm, see benchmarks/kitchen_scene_eval.py)")
+                   "frames let the wood of a counter next to shaded skin creep into the model: the share of "
+                   "door pixels it calls human rose from 0.6 to 8 %%, while the mean joint error over 3 seeds "
+                   "moved by -0.6 mm, within their spread; see benchmarks/kitchen_scene_eval.py)")
     t.add_argument("--colour-term", choices=["head", "body", "off"], default="head",
                    help="with --environment: the appearance weight (thesis eqs 5.1-5.4, alpha 0.7 shape + beta 0.3 "
                    "colour) on the head only (default, the thesis's recommendation: it steadies the head's "
@@ -284,6 +285,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="finished tracks (result folders) of the other people of the scene: their silhouettes "
                    "are removed from the foreground and blocked, so that one person is not drawn to another; "
                    "track the people in turn, each excluding the others' latest runs")
+    t.add_argument("--people", nargs="+", type=int, default=(), metavar="P",
+                   help="in a scene of several people: track these people together, frame by frame, each on the "
+                   "foreground without the others' silhouettes at their latest estimates (those tracked before "
+                   "it in the frame at the new one), into OUT/person<P>; every other option applies to each")
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
@@ -485,29 +490,38 @@ def main(argv: list[str] | None = None) -> int:
                                      dof_set=args.dof_set, video=args.video, sheet=not args.no_sheet, resume=args.resume)
             print(f"wrote scene {path} ({n} frames)")
         elif args.command == "track":
-            s = api.track_dataset(args.dataset, args.out, preset=args.preset, presets_file=args.presets_file,
-                                  dof_set=args.dof_set, init=args.init, body=args.body, scale=args.scale,
-                                  frames=args.frames, fps=args.fps, seed=args.seed, estimate=args.estimate,
-                                  particles_scale=args.particles_scale, smooth=args.smooth,
-                                  overlay=args.overlay, resume=args.resume, backend=args.backend,
-                                  graph=args.graph, learn=args.learn, low_variance=args.low_variance,
-                                  ignore_blocking=args.no_blocking, environment=args.environment,
-                                  appearance_refresh=args.appearance_refresh, colour_term=args.colour_term,
-                                  proposal=args.proposal, proposal_informs=args.proposal_informs,
-                                  person=args.person, exclude=tuple(args.exclude),
-                                  match_radius=args.match_radius, match_features=args.match_features,
-                                  joint_motion=not args.successor_poses,
-                                  score_scale=args.score_scale, informed_scale=args.informed_scale)
-            print(f"tracked {s.frames} frames into {s.out}"
-                  + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
-                  + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "
-                  f"particle evaluations/frame, {s.flagged} flagged frames")
-            if s.modes and (args.graph or args.learn):
-                print("modes: " + ", ".join(f"{m} {100 * v['share']:.1f} % of frames at "
-                                            f"{v['seconds_per_frame_mean']:.3f} s/frame" for m, v in s.modes.items()))
-            if s.errors:
-                from .evaluate.metrics import ErrorSummary
-                print("joint error vs ground truth: " + ErrorSummary(**s.errors).line())
+            if args.people and (args.person or args.exclude):
+                raise InputError("--people tracks every listed person: give it without --person and --exclude")
+            common = dict(preset=args.preset, presets_file=args.presets_file,
+                          dof_set=args.dof_set, init=args.init, body=args.body, scale=args.scale,
+                          frames=args.frames, fps=args.fps, seed=args.seed, estimate=args.estimate,
+                          particles_scale=args.particles_scale, smooth=args.smooth,
+                          overlay=args.overlay, resume=args.resume, backend=args.backend,
+                          graph=args.graph, learn=args.learn, low_variance=args.low_variance,
+                          ignore_blocking=args.no_blocking, environment=args.environment,
+                          appearance_refresh=args.appearance_refresh, colour_term=args.colour_term,
+                          proposal=args.proposal, proposal_informs=args.proposal_informs,
+                          match_radius=args.match_radius, match_features=args.match_features,
+                          joint_motion=not args.successor_poses,
+                          score_scale=args.score_scale, informed_scale=args.informed_scale)
+            if args.people:
+                res = api.track_people(args.dataset, args.out, args.people, **common)
+            else:
+                res = api.track_dataset(args.dataset, args.out, person=args.person, exclude=tuple(args.exclude),
+                                        **common)
+            for person, s in (res.items() if args.people else [(None, res)]):
+                if person is not None:
+                    print(f"person {person}:")
+                print(f"tracked {s.frames} frames into {s.out}"
+                      + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
+                      + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "
+                      f"particle evaluations/frame, {s.flagged} flagged frames")
+                if s.modes and (args.graph or args.learn):
+                    print("modes: " + ", ".join(f"{m} {100 * v['share']:.1f} % of frames at "
+                                                f"{v['seconds_per_frame_mean']:.3f} s/frame" for m, v in s.modes.items()))
+                if s.errors:
+                    from .evaluate.metrics import ErrorSummary
+                    print("joint error vs ground truth: " + ErrorSummary(**s.errors).line())
         elif args.command == "learn":
             g = api.learn_graph(args.poses, args.out, labels=args.labels, graph=args.graph, s=args.snippet,
                                 min_move=args.min_move, eps_sn=args.eps_sn, eps_tn=args.eps_tn,

@@ -151,21 +151,27 @@ class ColourTerm:
 
 
 class OtherPeople:
-    """Other people of the scene, from their finished tracks, as dynamic objects of this run
-    (thesis 5.3.4): their projected silhouettes, widened by ``margin`` pixels, leave the
-    foreground and are blocked before eqs 5.7-5.9 (so eq 5.9 cannot unblock them), so that a
-    second person's skin -- which the appearance model may well call human -- neither
-    attracts nor penalises this person.
+    """Other people of the scene as dynamic objects of this run (thesis 5.3.4): their projected
+    silhouettes, widened by a margin, leave the foreground and are blocked before eqs 5.7-5.9
+    (so eq 5.9 cannot unblock them), so that a second person's skin -- which the appearance
+    model may well call human -- neither attracts nor penalises this person.
 
     Args:
-        runs: result folders of ``track`` (``poses.npz``, ``track.json``) of the other people;
-        cameras: this run's cameras.
+        people: one source per person, with ``mask(t, camera)`` (the ``(H, W)`` silhouette at
+        frame t, or None where it has none): :class:`.silhouettes.TrackSilhouettes` of finished
+        tracks (:meth:`from_runs`) or :meth:`LiveBody.view` of a joint run; cameras: this run's
+        cameras.
     """
 
-    def __init__(self, runs, cameras, margin: int = 2):
-        from .silhouettes import TrackSilhouettes
-        self.people = [TrackSilhouettes(run, cameras, margin) for run in runs]
+    def __init__(self, people, cameras):
+        self.people = list(people)
         self.sizes = [tuple(c.size) for c in cameras]
+
+    @classmethod
+    def from_runs(cls, runs, cameras, margin: int = 2) -> "OtherPeople":
+        """The people of finished tracks (result folders of ``track``: ``poses.npz``, ``track.json``)."""
+        from .silhouettes import TrackSilhouettes
+        return cls([TrackSilhouettes(run, cameras, margin) for run in runs], cameras)
 
     def silhouettes(self, t: int) -> list[np.ndarray]:
         """``(H, W)`` bool per camera: where the other people are at frame t (their tracks'
@@ -185,3 +191,45 @@ class OtherPeople:
         if blocking is None:
             return fg, [~o for o in other]
         return fg, [np.asarray(b, bool) & ~o for b, o in zip(blocking, other)]
+
+
+class LiveBody:
+    """One person of a joint run (:func:`.run.track_people`) at the estimates recorded so far,
+    drawn for the other people's runs.
+
+    Args:
+        model, scale: the person's tracking body; cameras: the cameras to draw into; initial:
+        the ``(87,)`` initial pose (used before the first estimate); poses: ``{frame: (87,)}``
+        estimates already finished (a resumed run); margin: dilation in pixels.
+    """
+
+    def __init__(self, model: BodyModel, scale: float, cameras, initial: torch.Tensor,
+                 poses: dict | None = None, margin: int = 2):
+        from .silhouettes import BodySilhouettes
+        self.body = BodySilhouettes(model, scale, cameras, margin)
+        self.initial = torch.as_tensor(initial, dtype=torch.float64)
+        self.poses = {int(t): torch.as_tensor(p, dtype=torch.float64) for t, p in (poses or {}).items()}
+
+    def record(self, t: int, pose: torch.Tensor) -> None:
+        """The estimate of frame t."""
+        self.poses[int(t)] = pose.detach().double()
+
+    def pose_at(self, t: int) -> torch.Tensor:
+        """The latest estimate of a frame <= t (the initial pose if there is none)."""
+        if t in self.poses:
+            return self.poses[t]
+        done = [k for k in self.poses if k <= t]
+        return self.poses[max(done)] if done else self.initial
+
+    def view(self, lag: int) -> "_LiveView":
+        """A source for :class:`OtherPeople` that draws, at frame t, the estimate of frame
+        ``t - lag`` or the latest before it (lag 1: the person is tracked after the viewer)."""
+        return _LiveView(self, int(lag))
+
+
+class _LiveView:
+    def __init__(self, body: LiveBody, lag: int):
+        self.live, self.lag = body, lag
+
+    def mask(self, t: int, camera: int) -> np.ndarray:
+        return self.live.body.draw(self.live.pose_at(t - self.lag), camera)

@@ -17,6 +17,9 @@ Result folder::
     motion_graph.npz  with --learn: the motion graph grown from this run's uninformed frames
     appearance.npz    with --environment: the learned appearance model (see .environment)
 
+Several people tracked together (:func:`track_people`, ``--people``) write one such folder per
+person, ``OUT/person<P>/``, and ``OUT/people.json`` (the people and their folders).
+
 With ``graph`` (a motion graph of ``torchmocap learn`` or of an earlier ``--learn`` run) every
 frame is tracked in one of the modes of thesis Alg 6.1 (no motion / informed prediction /
 uninformed), recorded per frame (``mode`` in frames.jsonl and stats.csv) and summarised per
@@ -69,9 +72,10 @@ class TrackOptions:
     informed (without a graph: every moving frame).  person: in a scene of several people, whose
     ground truth initialises and scores the run (the others are, to this run, dynamic objects);
     exclude: finished tracks of the other people, whose silhouettes are removed and blocked
-    (:class:`.environment.OtherPeople`).  score_scale, informed_scale: image scales at which
-    uninformed frames and informed and still frames (and every frame of the low_variance
-    control) score their particles (:class:`.tracker.Tracker`).
+    (:class:`.environment.OtherPeople`); people: the people of a joint run
+    (:func:`track_people`; each person's own run records it).  score_scale, informed_scale:
+    image scales at which uninformed frames and informed and still frames (and every frame of
+    the low_variance control) score their particles (:class:`.tracker.Tracker`).
     """
 
     preset: str = "bihs"
@@ -105,6 +109,7 @@ class TrackOptions:
     proposal_informs: bool = False
     person: int = 0
     exclude: tuple[str, ...] = ()
+    people: tuple[int, ...] = ()
 
     def to_json(self) -> dict:
         return json.loads(json.dumps(self.__dict__))          # tuples as lists, as read back
@@ -129,7 +134,7 @@ def _atomic_json(path: Path, data: dict) -> None:
 
 
 #: options added since runs were first written, with the values that give the older behaviour
-LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0}
+LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0, "people": []}
 #: options that only matter to runs with a motion model
 MOTION_OPTIONS = ("match_features", "match_radius", "joint_motion")
 
@@ -218,139 +223,242 @@ def _read_frames(path: Path) -> list[dict]:
     return [json.loads(line) for line in _read_lines(path)]
 
 
-def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOptions(), *,
-          resume: bool = False, progress: bool = True) -> TrackSummary:
-    """Track a dataset (scene or mask folder) into the result folder ``out``."""
-    data = open_dataset(dataset, opts.fps)
-    if opts.person:
-        if not isinstance(data, SceneData):
-            raise InputError("--person needs a synthetic scene (other datasets hold no ground truth per person)")
-        data = data.person(opts.person)
-    out = Path(out)
-    model, scale = _body(opts, data)
-    space = PoseSpace(model.tables, load_dof_set(model.tables, opts.dof_set))
-    sampler = load_sampler(opts.preset, space, opts.presets_file)
-    if opts.particles_scale != 1.0:
-        sampler = sampler.scaled(opts.particles_scale)
-    if opts.low_variance:          # the sampler of informed frames, on every frame (control experiment)
-        sampler = sampler.scaled(*LOW_VARIANCE)
-    if opts.estimate is not None:
-        from dataclasses import replace
-        sampler = replace(sampler, estimate=opts.estimate)
-    stop = len(data) if opts.stop is None else min(opts.stop, len(data))
-    if not 0 <= opts.start < stop:
-        raise InputError(f"frame range {opts.start}..{stop - 1} is empty (the dataset has {len(data)} frames)")
-    template, x0, refine = _initial(opts, data, model, space)
-    predictor = None
-    if opts.graph or opts.learn or opts.proposal:
-        from ..motion.graph import MotionGraph, load_graph
-        from ..motion.predict import MotionPredictor, PredictionSettings
-        graph = load_graph(opts.graph) if opts.graph else MotionGraph()
-        predictor = MotionPredictor(graph, model, data.fps, learn=opts.learn, name=str(dataset),
-                                    settings=PredictionSettings(match_features=opts.match_features,
-                                                                match_radius=opts.match_radius,
-                                                                joint_motion=opts.joint_motion))
-    tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
-                      backend=opts.backend, predictor=predictor, score_scale=opts.score_scale,
-                      informed_scale=opts.informed_scale)
-    if opts.low_variance:          # the control searches every frame as informed frames are searched
-        tracker.scales["uninformed"] = opts.informed_scale
-    if opts.proposal:
-        from ..motion.proposal import NeuralProposal
-        tracker.proposal = NeuralProposal(opts.proposal, model, space, template)
-        tracker.proposal_informs = opts.proposal_informs
-    tracker.start(x0)
-    others = None
-    if opts.exclude:
-        from .environment import OtherPeople
-        others = OtherPeople(opts.exclude, data.cameras)
-    blocking = None if opts.ignore_blocking else data.blocking()
+class _Run:
+    """One person's tracking run: set up by the constructor (which, with ``resume``, reads the
+    frames already finished in ``out``), started by :meth:`open` (the saved state restored),
+    then one frame per :meth:`step`; :meth:`finish` writes the exports of a complete run,
+    :meth:`interrupted` those of the frames finished so far.
 
-    def layers(t: int):
-        """Frame t's foreground and blocking layers without the other people."""
-        fg, blk = data.foreground(t), blocking
-        return others.remove(t, fg, blk) if others is not None else (fg, blk)
-    env = None
-    if opts.environment:
-        from .environment import EnvironmentFilter
-        env = EnvironmentFilter(data, model, scale, opts.appearance_refresh, out / "appearance.npz")
-        if opts.colour_term != "off":
-            from .environment import ColourTerm
-            tracker.colour = ColourTerm(env.model, tracker.renderer, tracker.fk, space, opts.colour_term)
-    meta = {"format": "torchmocap-track", "version": 1, "dataset": str(Path(dataset).resolve()),
-            "options": opts.to_json(), "sampler": sampler.summary(), "fps": data.fps,
-            "frames": [opts.start, stop], "lengths": model.lengths.tolist(), "scale": scale,
-            "template": template.tolist(), "dof_names": list(space.names), "complete": False}
-    frames_path, state_path = out / "frames.jsonl", out / "state.npz"
-    rows: list[dict] = []
-    if resume and (out / "track.json").exists():
-        old = json.loads((out / "track.json").read_text())
-        if _effective(old.get("options")) != _effective(meta["options"]) or old.get("dataset") != meta["dataset"]:
-            raise InputError(f"{out} holds a run with other settings; resume needs the same dataset and options")
-        rows = _read_frames(frames_path)
+    ``others``: the removers of other people (objects with ``remove(t, foreground, blocking)``,
+    :class:`.environment.OtherPeople`): those of ``opts.exclude``; a joint run adds its own.
+    """
+
+    def __init__(self, dataset: str | Path, out: str | Path, opts: TrackOptions, resume: bool):
+        data = open_dataset(dataset, opts.fps)
+        if opts.person:
+            if not isinstance(data, SceneData):
+                raise InputError("--person needs a synthetic scene (other datasets hold no ground truth per person)")
+            data = data.person(opts.person)
+        out = Path(out)
+        model, scale = _body(opts, data)
+        space = PoseSpace(model.tables, load_dof_set(model.tables, opts.dof_set))
+        sampler = load_sampler(opts.preset, space, opts.presets_file)
+        if opts.particles_scale != 1.0:
+            sampler = sampler.scaled(opts.particles_scale)
+        if opts.low_variance:          # the sampler of informed frames, on every frame (control experiment)
+            sampler = sampler.scaled(*LOW_VARIANCE)
+        if opts.estimate is not None:
+            from dataclasses import replace
+            sampler = replace(sampler, estimate=opts.estimate)
+        stop = len(data) if opts.stop is None else min(opts.stop, len(data))
+        if not 0 <= opts.start < stop:
+            raise InputError(f"frame range {opts.start}..{stop - 1} is empty (the dataset has {len(data)} frames)")
+        template, x0, refine = _initial(opts, data, model, space)
+        predictor = None
+        if opts.graph or opts.learn or opts.proposal:
+            from ..motion.graph import MotionGraph, load_graph
+            from ..motion.predict import MotionPredictor, PredictionSettings
+            graph = load_graph(opts.graph) if opts.graph else MotionGraph()
+            predictor = MotionPredictor(graph, model, data.fps, learn=opts.learn, name=str(dataset),
+                                        settings=PredictionSettings(match_features=opts.match_features,
+                                                                    match_radius=opts.match_radius,
+                                                                    joint_motion=opts.joint_motion))
+        tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
+                          backend=opts.backend, predictor=predictor, score_scale=opts.score_scale,
+                          informed_scale=opts.informed_scale)
+        if opts.low_variance:          # the control searches every frame as informed frames are searched
+            tracker.scales["uninformed"] = opts.informed_scale
+        if opts.proposal:
+            from ..motion.proposal import NeuralProposal
+            tracker.proposal = NeuralProposal(opts.proposal, model, space, template)
+            tracker.proposal_informs = opts.proposal_informs
+        tracker.start(x0)
+        self.others = []
+        if opts.exclude:
+            from .environment import OtherPeople
+            self.others.append(OtherPeople.from_runs(opts.exclude, data.cameras))
+        self.blocking = None if opts.ignore_blocking else data.blocking()
+        env = None
+        if opts.environment:
+            from .environment import EnvironmentFilter
+            env = EnvironmentFilter(data, model, scale, opts.appearance_refresh, out / "appearance.npz")
+            if opts.colour_term != "off":
+                from .environment import ColourTerm
+                tracker.colour = ColourTerm(env.model, tracker.renderer, tracker.fk, space, opts.colour_term)
+        self.data, self.out, self.opts, self.model, self.scale = data, out, opts, model, scale
+        self.tracker, self.predictor, self.env, self.template, self.refine = tracker, predictor, env, template, refine
+        self.stop = stop
+        self.meta = {"format": "torchmocap-track", "version": 1, "dataset": str(Path(dataset).resolve()),
+                     "options": opts.to_json(), "sampler": sampler.summary(), "fps": data.fps,
+                     "frames": [opts.start, stop], "lengths": model.lengths.tolist(), "scale": scale,
+                     "template": template.tolist(), "dof_names": list(space.names), "complete": False}
+        self.frames_path, self.state_path = out / "frames.jsonl", out / "state.npz"
+        self.rows: list[dict] = []
+        self.resumed_from = 0
+        if resume and (out / "track.json").exists():
+            old = json.loads((out / "track.json").read_text())
+            if _effective(old.get("options")) != _effective(self.meta["options"]) or old.get("dataset") != self.meta["dataset"]:
+                raise InputError(f"{out} holds a run with other settings; resume needs the same dataset and options")
+            self.rows = _read_frames(self.frames_path)
+            self.resumed_from = len(self.rows)
+        self.file = None
+
+    def open(self) -> None:
+        """Restore the state after the finished frames (read by the constructor) and start writing."""
+        rows, out, env, predictor = self.rows, self.out, self.env, self.predictor
         if rows:
-            st = np.load(state_path)
+            st = np.load(self.state_path)
             if int(st["frame"]) != rows[-1]["frame"]:
-                raise FormatError(state_path, f"particle state is of frame {int(st['frame'])}, the last "
+                raise FormatError(self.state_path, f"particle state is of frame {int(st['frame'])}, the last "
                                   f"finished frame is {rows[-1]['frame']}; cannot resume")
             if env is not None:
                 env.resume(rows[-1]["frame"])
             previous = None
             if predictor is not None:
-                _restore_predictor(out, rows[-1]["frame"], predictor, str(st["predictor"]), opts.learn)
-                previous, blk = layers(rows[-1]["frame"])      # for the no-motion test
+                _restore_predictor(out, rows[-1]["frame"], predictor, str(st["predictor"]), self.opts.learn)
+                previous, blk = self.layers(rows[-1]["frame"])      # for the no-motion test
                 if env is not None:
-                    previous = env.layers(data.images(rows[-1]["frame"]), previous, blk)[0]
-            tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
-                            torch.from_numpy(st["last"]), previous,
-                            [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows])
-    out.mkdir(parents=True, exist_ok=True)
-    _atomic_json(out / "track.json", meta)
-    if predictor is not None and opts.learn:
-        predictor.log = open(out / "graph_log.jsonl", "a" if rows else "w")
-    resumed_from = len(rows)
-    first = opts.start + len(rows)
-    with open(frames_path, "w") as f:
-        f.write("".join(json.dumps(r) + "\n" for r in rows))    # drops a torn last line
-        f.flush()
-        bar = tqdm(range(first, stop), desc="tracking", unit="frame", disable=not progress,
-                   initial=len(rows), total=stop - opts.start)
-        try:
-            for t in bar:
-                fg, blk = layers(t)
-                images = colour = None
-                if env is not None:
-                    images = data.images(t)                                 # read once per frame
-                    if env.learned_at is None and opts.init != "default":   # learn from the initial pose
-                        env.learn(t, template, images, fg, blk)
-                    if env.learned_at is not None:
-                        fg, blk = env.layers(images, fg, blk)
-                        colour = images
-                r = tracker.track(t, fg, blk, refine if t == opts.start else 1, images=colour)
-                if env is not None:
-                    env.learn(t, r.pose, images, fg, blk)
-                row = _row(r)
-                f.write(json.dumps(row) + "\n")
-                f.flush()
-                _save_state(state_path, t, tracker)
-                rows.append(row)
-                bar.set_postfix(err=f"{r.relative_error:.3f}", ms=f"{1000 * r.seconds:.0f}")
-        except KeyboardInterrupt:
-            bar.close()
-            print(f"interrupted after frame {opts.start + len(rows) - 1}; {len(rows)} frames kept in {out}; "
-                  "run again with --resume to continue"
-                  + ("; the motion graph so far is in motion_graph.npz" if predictor is not None and opts.learn
-                     else ""))
-            _export(out, rows, model, data, opts, meta, complete=False)
-            _close_log(predictor)          # before the graph so far is saved: that is not logged
-            _save_graph(out, predictor, opts)
-            raise
+                    previous = env.layers(self.data.images(rows[-1]["frame"]), previous, blk)[0]
+            self.tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
+                                 torch.from_numpy(st["last"]), previous,
+                                 [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows])
+        out.mkdir(parents=True, exist_ok=True)
+        _atomic_json(out / "track.json", self.meta)
+        if predictor is not None and self.opts.learn:
+            predictor.log = open(out / "graph_log.jsonl", "a" if rows else "w")
+        self.file = open(self.frames_path, "w")
+        self.file.write("".join(json.dumps(r) + "\n" for r in rows))    # drops a torn last line
+        self.file.flush()
+
+    @property
+    def next_frame(self) -> int:
+        return self.opts.start + len(self.rows)
+
+    @property
+    def pose(self) -> torch.Tensor:
+        """``(87,)`` the latest estimate (the initial pose before the first frame)."""
+        return torch.tensor(self.rows[-1]["pose"], dtype=torch.float64) if self.rows else self.template
+
+    def layers(self, t: int):
+        """Frame t's foreground and blocking layers without the other people."""
+        fg, blk = self.data.foreground(t), self.blocking
+        for others in self.others:
+            fg, blk = others.remove(t, fg, blk)
+        return fg, blk
+
+    def step(self) -> FrameResult:
+        """Track the next frame and write it (frames.jsonl, state.npz)."""
+        t, env, opts = self.next_frame, self.env, self.opts
+        fg, blk = self.layers(t)
+        images = colour = None
+        if env is not None:
+            images = self.data.images(t)                                 # read once per frame
+            if env.learned_at is None and opts.init != "default":        # learn from the initial pose
+                env.learn(t, self.template, images, fg, blk)
+            if env.learned_at is not None:
+                fg, blk = env.layers(images, fg, blk)
+                colour = images
+        r = self.tracker.track(t, fg, blk, self.refine if t == opts.start else 1, images=colour)
+        if env is not None:
+            env.learn(t, r.pose, images, fg, blk)
+        row = _row(r)
+        self.file.write(json.dumps(row) + "\n")
+        self.file.flush()
+        _save_state(self.state_path, t, self.tracker)
+        self.rows.append(row)
+        return r
+
+    def finish(self) -> TrackSummary:
+        """Close the run and write its exports (after its last frame)."""
+        self.file.close()
+        _close_log(self.predictor)
+        _save_graph(self.out, self.predictor, self.opts)
+        summary = _export(self.out, self.rows, self.model, self.data, self.opts, self.meta, complete=True)
+        summary.resumed_from = self.resumed_from
+        return summary
+
+    def interrupted(self) -> str:
+        """Close an interrupted run, write the exports of its finished frames; the message to show."""
+        self.file.close()
+        _export(self.out, self.rows, self.model, self.data, self.opts, self.meta, complete=False)
+        _close_log(self.predictor)          # before the graph so far is saved: that is not logged
+        _save_graph(self.out, self.predictor, self.opts)
+        return (f"interrupted after frame {self.next_frame - 1}; {len(self.rows)} frames kept in {self.out}; "
+                "run again with --resume to continue"
+                + ("; the motion graph so far is in motion_graph.npz" if self.predictor is not None and self.opts.learn
+                   else ""))
+
+
+def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOptions(), *,
+          resume: bool = False, progress: bool = True) -> TrackSummary:
+    """Track a dataset (scene or mask folder) into the result folder ``out``."""
+    if opts.people:
+        raise InputError("several people are tracked together by track_people(), not track()")
+    run = _Run(dataset, out, opts, resume)
+    run.open()
+    bar = tqdm(range(run.next_frame, run.stop), desc="tracking", unit="frame", disable=not progress,
+               initial=len(run.rows), total=run.stop - opts.start)
+    try:
+        for _ in bar:
+            r = run.step()
+            bar.set_postfix(err=f"{r.relative_error:.3f}", ms=f"{1000 * r.seconds:.0f}")
+    except KeyboardInterrupt:
         bar.close()
-    _close_log(predictor)
-    _save_graph(out, predictor, opts)
-    summary = _export(out, rows, model, data, opts, meta, complete=True)
-    summary.resumed_from = resumed_from
-    return summary
+        print(run.interrupted())
+        raise
+    bar.close()
+    return run.finish()
+
+
+def track_people(dataset: str | Path, out: str | Path, opts: TrackOptions, *,
+                 resume: bool = False, progress: bool = True) -> dict[int, TrackSummary]:
+    """Track the people ``opts.people`` of a synthetic scene together (thesis 5.3.4), one result
+    folder each, ``out/person<P>``.
+
+    Frame by frame, each person is tracked in the listed order on the foreground without the
+    others' silhouettes (widened by 2 px, removed and blocked as by ``exclude``): the people
+    tracked before it in this frame at their new estimates, the others at their last ones (at
+    the first frame, their initial poses).  Every other option applies to every person.
+    ``resume`` continues each person's run; the one that lags catches up first, so the poses
+    are those of an uninterrupted run.  Writes ``out/people.json`` (the people and their folders).
+    """
+    from dataclasses import replace
+
+    from .environment import LiveBody, OtherPeople
+    people = [int(p) for p in opts.people]
+    if len(people) < 2 or len(set(people)) != len(people):
+        raise InputError(f"joint tracking needs two or more different people, got {people}")
+    if opts.person:
+        raise InputError("--person and --people exclude each other: --people tracks every listed person")
+    if not isinstance(open_dataset(dataset, opts.fps), SceneData):
+        raise InputError("--people needs a synthetic scene (other datasets hold no ground truth per person)")
+    out = Path(out)
+    runs = {p: _Run(dataset, out / f"person{p}", replace(opts, person=p), resume) for p in people}
+    live = {p: LiveBody(r.model, r.scale, r.data.cameras, r.template, {row["frame"]: row["pose"] for row in r.rows})
+            for p, r in runs.items()}
+    for i, p in enumerate(people):       # the people before p in a frame are seen at that frame, the rest one before
+        runs[p].others.append(OtherPeople([live[q].view(lag=int(j > i)) for j, q in enumerate(people) if q != p],
+                                          runs[p].data.cameras))
+    for r in runs.values():
+        r.open()
+    _atomic_json(out / "people.json", {"format": "torchmocap-people", "dataset": str(Path(dataset).resolve()),
+                                       "people": people, "runs": {str(p): f"person{p}" for p in people}})
+    first = min(r.next_frame for r in runs.values())
+    stop = max(r.stop for r in runs.values())
+    bar = tqdm(range(first, stop), desc=f"tracking {len(people)} people", unit="frame", disable=not progress,
+               initial=first - opts.start, total=stop - opts.start)
+    try:
+        for t in bar:
+            for p in people:                  # a person the interruption left behind catches up first
+                if runs[p].next_frame == t:
+                    live[p].record(t, runs[p].step().pose)
+    except KeyboardInterrupt:
+        bar.close()
+        for r in runs.values():
+            print(r.interrupted())
+        raise
+    bar.close()
+    return {p: r.finish() for p, r in runs.items()}
 
 
 def _close_log(predictor) -> None:

@@ -1,6 +1,7 @@
-"""The body of a finished track drawn into cameras frame by frame, widened by a margin: the
-other people a run removes from its foreground (:class:`.environment.OtherPeople`) and the
-subject that ``segment --exclude-track`` cuts out of its learning frames."""
+"""A body drawn into cameras, widened by a margin: the other people a run removes from its
+foreground (:class:`.environment.OtherPeople`: from their finished tracks, or at their latest
+estimates in a joint run) and the subject that ``segment --exclude-track`` cuts out of its
+learning frames."""
 from __future__ import annotations
 
 import json
@@ -15,6 +16,31 @@ from ..body.outer import OuterShape
 from ..errors import InputError
 from ..io.poses import load_pose_sequence
 from ..render.silhouette import SilhouetteRenderer
+
+
+class BodySilhouettes:
+    """Widened silhouettes of one body in poses given one at a time.
+
+    Args:
+        model: the body; scale: its outer-shape scale; cameras: the cameras to draw into (any
+        resolution: poses are in world coordinates); margin: dilation in pixels.
+    """
+
+    def __init__(self, model: BodyModel, scale: float, cameras: list, margin: int):
+        if margin < 0:
+            raise InputError(f"the silhouette margin must be >= 0 px, got {margin}")
+        self.model = model
+        ell = OuterShape(model.tables).primitives(model.lengths, float(scale))
+        self.cameras = list(cameras)
+        self.renderers = [SilhouetteRenderer([cam], ell) for cam in self.cameras]   # one camera at a time
+        self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2) if margin else None
+
+    def draw(self, pose: torch.Tensor, camera: int) -> np.ndarray:
+        """The ``(H, W)`` bool widened silhouette of the ``(87,)`` pose in camera ``camera``."""
+        w, h = self.cameras[camera].size
+        with torch.no_grad():
+            m = self.renderers[camera].render(self.model(pose.double().reshape(1, -1)))[0, 0, :h, :w].numpy()
+        return (cv2.dilate(m.astype(np.uint8), self.kernel) if self.kernel is not None else m).astype(bool)
 
 
 class TrackSilhouettes:
@@ -34,17 +60,12 @@ class TrackSilhouettes:
         if not (run / "track.json").exists() or not (run / "poses.npz").exists():
             raise InputError(f"{run}: not a finished track (a result folder of torchmocap track, with "
                              "track.json and poses.npz)")
-        if margin < 0:
-            raise InputError(f"the silhouette margin must be >= 0 px, got {margin}")
         self.meta = json.loads((run / "track.json").read_text())
         seq = load_pose_sequence(run / "poses.npz")
-        self.model = BodyModel(lengths=seq.lengths.double())
+        self.body = BodySilhouettes(BodyModel(lengths=seq.lengths.double()), float(self.meta.get("scale", 1.0)),
+                                    cameras, margin)
         self.poses = seq.poses.double()
         self.first = int(self.meta["frames"][0])
-        ell = OuterShape(self.model.tables).primitives(self.model.lengths, float(self.meta.get("scale", 1.0)))
-        self.cameras = list(cameras)
-        self.renderers = [SilhouetteRenderer([cam], ell) for cam in self.cameras]   # one camera at a time
-        self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2) if margin else None
 
     def mask(self, frame: int, camera: int) -> np.ndarray | None:
         """The ``(H, W)`` bool widened silhouette in camera ``camera`` at ``frame`` (None where
@@ -52,7 +73,4 @@ class TrackSilhouettes:
         i = frame - self.first
         if not 0 <= i < len(self.poses):
             return None
-        w, h = self.cameras[camera].size
-        with torch.no_grad():
-            m = self.renderers[camera].render(self.model(self.poses[i:i + 1]))[0, 0, :h, :w].numpy()
-        return (cv2.dilate(m.astype(np.uint8), self.kernel) if self.kernel is not None else m).astype(bool)
+        return self.body.draw(self.poses[i], camera)
