@@ -531,9 +531,13 @@ def test_track_either_person_of_a_two_person_scene(model, tmp_path):
 
 def test_track_people_together_each_without_the_others_and_resume(model, tmp_path, monkeypatch):
     """--people: frame by frame, person 0 is tracked without person 1 at their last estimate
-    (the initial pose at frame 0), then person 1 without person 0 at the new one; checked pixel
-    for pixel against the scene's foreground.  An interrupted joint run resumes to the poses of
-    an uninterrupted one, the person that lagged catching up first."""
+    (the initial pose at frame 0), then person 1 without person 0 at the new one, except where
+    the person's own last estimate is in front of the other's (the z-buffers of
+    render_parts, whole images); checked pixel for pixel against the scene's foreground.  An
+    interrupted joint run resumes to the poses of an uninterrupted one, the person that lagged
+    catching up first."""
+    from torchmocap.body.outer import OuterShape
+    from torchmocap.render.zbuffer import render_parts
     from torchmocap.track.silhouettes import BodySilhouettes
     motion = Motion(builtin_motion(model, 6), model.lengths, 25.0, "built-in").restricted("tracking")
     poses = motion.poses.clone()
@@ -550,14 +554,29 @@ def test_track_people_together_each_without_the_others_and_resume(model, tmp_pat
             for p in (0, 1)}
     bodies = {p: BodySilhouettes(BodyModel(lengths=data.person(p).tracking_lengths), data.person(p).tracking_scale,
                                  data.cameras, 2) for p in (0, 1)}
+
+    def depth(p, pose):
+        m = bodies[p].model
+        return [z.depth for z in render_parts(m(pose.double()[None]), OuterShape(m.tables).primitives(
+            m.lengths, data.person(p).tracking_scale), data.cameras)]
+
+    def pose(p, t):
+        return torch.tensor(rows[p][t]["pose"]) if t >= 0 else data.person(p).poses[0]
+    in_front = 0
     for t in range(6):
         fg = data.foreground(t)
-        other = {0: torch.tensor(rows[1][t - 1]["pose"]) if t else data.person(1).poses[0],
-                 1: torch.tensor(rows[0][t]["pose"])}
+        seen = {0: (pose(0, t - 1), pose(1, t - 1)), 1: (pose(1, t - 1), pose(0, t))}     # (own, other's)
         for p in (0, 1):
-            q = 1 - p
-            kept = sum(int((f & ~bodies[q].draw(other[p], c)).sum()) for c, f in enumerate(fg))
+            own, other = seen[p]
+            zo, zq = depth(p, own), depth(1 - p, other)
+            kept = 0
+            for c, f in enumerate(fg):
+                sil = bodies[1 - p].draw(other, c)
+                front = sil & bodies[p].draw(own, c) & (zo[c] < zq[c])
+                in_front += int(front.sum())
+                kept += int((f & ~(sil & ~front)).sum())
             assert rows[p][t]["foreground"] == kept < sum(int(f.sum()) for f in fg)
+    assert in_front > 0
     # Ctrl-C in person 1's third frame: person 0 has finished it, person 1 has not
     _interrupted_run(monkeypatch, sc, tmp_path / "cut", opts, at_call=6, run=track_people)
     assert [len((tmp_path / "cut" / f"person{p}" / "frames.jsonl").read_text().splitlines()) for p in (0, 1)] == [3, 2]

@@ -288,7 +288,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--people", nargs="+", type=int, default=(), metavar="P",
                    help="in a scene of several people: track these people together, frame by frame, each on the "
                    "foreground without the others' silhouettes at their latest estimates (those tracked before "
-                   "it in the frame at the new one), into OUT/person<P>; every other option applies to each")
+                   "it in the frame at the new one), except where its own last estimate is in front of them, "
+                   "into OUT/person<P>; every other option applies to each")
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")

@@ -156,16 +156,23 @@ class OtherPeople:
     (so eq 5.9 cannot unblock them), so that a second person's skin -- which the appearance
     model may well call human -- neither attracts nor penalises this person.
 
+    With ``me`` (this run's own person, in a joint run) the removal knows who is in front: a
+    pixel of another person's silhouette that ``me`` also covers, nearer to the camera than
+    every other person there, stays this person's foreground (they stand in front of the other
+    there), instead of being removed and blocked.
+
     Args:
         people: one source per person, with ``mask(t, camera)`` (the ``(H, W)`` silhouette at
         frame t, or None where it has none): :class:`.silhouettes.TrackSilhouettes` of finished
         tracks (:meth:`from_runs`) or :meth:`LiveBody.view` of a joint run; cameras: this run's
-        cameras.
+        cameras; me: None, or a :meth:`LiveBody.view` of this person (its last estimate); with
+        it, every source also needs ``depth(t, camera, pixels)``.
     """
 
-    def __init__(self, people, cameras):
+    def __init__(self, people, cameras, me=None):
         self.people = list(people)
         self.sizes = [tuple(c.size) for c in cameras]
+        self.me = me
 
     @classmethod
     def from_runs(cls, runs, cameras, margin: int = 2) -> "OtherPeople":
@@ -184,9 +191,22 @@ class OtherPeople:
                     out[c] |= m
         return out
 
+    def _in_front(self, t: int, c: int, other: np.ndarray) -> np.ndarray:
+        """``(H, W)`` bool: pixels of ``other`` (camera c) where ``me`` is nearer than everyone else."""
+        mine = self.me.mask(t, c)
+        ys, xs = np.nonzero(other & mine)
+        front = np.zeros_like(other)
+        if len(ys):
+            pix = np.c_[xs, ys].astype(float)
+            nearest = np.min([p.depth(t, c, pix) for p in self.people], axis=0)
+            front[ys, xs] = self.me.depth(t, c, pix) < nearest
+        return front
+
     def remove(self, t: int, foreground, blocking):
         """``(foreground, blocking)`` of frame t without the other people (blocked there)."""
         other = self.silhouettes(t)
+        if self.me is not None:
+            other = [o & ~self._in_front(t, c, o) for c, o in enumerate(other)]
         fg = [np.asarray(f, bool) & ~o for f, o in zip(foreground, other)]
         if blocking is None:
             return fg, [~o for o in other]
@@ -233,3 +253,6 @@ class _LiveView:
 
     def mask(self, t: int, camera: int) -> np.ndarray:
         return self.live.body.draw(self.live.pose_at(t - self.lag), camera)
+
+    def depth(self, t: int, camera: int, pixels: np.ndarray) -> np.ndarray:
+        return self.live.body.depth(self.live.pose_at(t - self.lag), camera, pixels)

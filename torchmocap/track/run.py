@@ -418,7 +418,9 @@ def track_people(dataset: str | Path, out: str | Path, opts: TrackOptions, *,
     Frame by frame, each person is tracked in the listed order on the foreground without the
     others' silhouettes (widened by 2 px, removed and blocked as by ``exclude``): the people
     tracked before it in this frame at their new estimates, the others at their last ones (at
-    the first frame, their initial poses).  Every other option applies to every person.
+    the first frame, their initial poses).  Where the person's own last estimate covers such a
+    pixel nearer to the camera than the others, the pixel stays its foreground (it stands in
+    front of them there).  Every other option applies to every person.
     ``resume`` continues each person's run; the one that lags catches up first, so the poses
     are those of an uninterrupted run.  Writes ``out/people.json`` (the people and their folders).
     """
@@ -438,7 +440,7 @@ def track_people(dataset: str | Path, out: str | Path, opts: TrackOptions, *,
             for p, r in runs.items()}
     for i, p in enumerate(people):       # the people before p in a frame are seen at that frame, the rest one before
         runs[p].others.append(OtherPeople([live[q].view(lag=int(j > i)) for j, q in enumerate(people) if q != p],
-                                          runs[p].data.cameras))
+                                          runs[p].data.cameras, me=live[p].view(lag=1)))
     for r in runs.values():
         r.open()
     _atomic_json(out / "people.json", {"format": "torchmocap-people", "dataset": str(Path(dataset).resolve()),

@@ -15,7 +15,9 @@ from ..body.kinematics import BodyModel
 from ..body.outer import OuterShape
 from ..errors import InputError
 from ..io.poses import load_pose_sequence
+from ..render.conics import posed_ellipsoids
 from ..render.silhouette import SilhouetteRenderer
+from ..render.zbuffer import ray_ellipsoid_depth
 
 
 class BodySilhouettes:
@@ -30,7 +32,7 @@ class BodySilhouettes:
         if margin < 0:
             raise InputError(f"the silhouette margin must be >= 0 px, got {margin}")
         self.model = model
-        ell = OuterShape(model.tables).primitives(model.lengths, float(scale))
+        self.ellipsoids = ell = OuterShape(model.tables).primitives(model.lengths, float(scale))
         self.cameras = list(cameras)
         self.renderers = [SilhouetteRenderer([cam], ell) for cam in self.cameras]   # one camera at a time
         self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2) if margin else None
@@ -41,6 +43,14 @@ class BodySilhouettes:
         with torch.no_grad():
             m = self.renderers[camera].render(self.model(pose.double().reshape(1, -1)))[0, 0, :h, :w].numpy()
         return (cv2.dilate(m.astype(np.uint8), self.kernel) if self.kernel is not None else m).astype(bool)
+
+    def depth(self, pose: torch.Tensor, camera: int, pixels: np.ndarray) -> np.ndarray:
+        """``(P,)`` camera depth (m) of the body's surface at ``(P, 2)`` pixels (x, y) of camera
+        ``camera`` (inf where the body is not), by exact ray casting of its ellipsoids."""
+        with torch.no_grad():
+            centres, axes = posed_ellipsoids(self.model(pose.double().reshape(1, -1)), self.ellipsoids)
+        return ray_ellipsoid_depth(centres[0].numpy(), axes[0].numpy(), self.cameras[camera],
+                                   np.asarray(pixels, float).reshape(-1, 2))[0]
 
 
 class TrackSilhouettes:
