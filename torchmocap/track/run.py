@@ -334,11 +334,6 @@ class _Run:
     def next_frame(self) -> int:
         return self.opts.start + len(self.rows)
 
-    @property
-    def pose(self) -> torch.Tensor:
-        """``(87,)`` the latest estimate (the initial pose before the first frame)."""
-        return torch.tensor(self.rows[-1]["pose"], dtype=torch.float64) if self.rows else self.template
-
     def layers(self, t: int):
         """Frame t's foreground and blocking layers without the other people."""
         fg, blk = self.data.foreground(t), self.blocking
