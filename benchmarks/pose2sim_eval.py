@@ -17,7 +17,9 @@ Steps (all cached in benchmarks/results/pose2sim/):
    belongs to, with the retargeted lengths, to the last frame.
 5. Segment again with the tight codebook and ``--exclude-track`` of the tight pass's track
    (the tracked body cut out of the learning frames, which removes the subject's "ghost"), and
-   track that.
+   track that; once more with the layered environment model (``--environment``: the body's
+   colours learned from the initial pose, foreground that does not look human blocked; on
+   every 10th frame it blocks 28 % of the foreground outside the retargeted body, 2 % inside).
 6. Control: the same tracker on masks rendered from the retargeted poses themselves
    (synthetic, noise-free).  It shows what the tracker does with these cameras and this body
    when the masks are right; it is NOT a result on real footage.
@@ -27,7 +29,7 @@ FUL/FUR, OAL/OAR, UAL/UAR, HAL/HAR of configs/retarget/pose2sim.yaml), per joint
 3-D distance in mm.
 
 Writes benchmarks/results/pose2sim/{summary.md, summary.json, distances.png} and
-track_excluded/overlay_footage.mp4 (our model over the footage).
+track_environment/overlay_footage.mp4 (our model over the footage, for the best real-footage run).
 
 Usage: python benchmarks/pose2sim_eval.py
 """
@@ -129,10 +131,10 @@ def segmented(name: str, **kw) -> Path:
     return OUT / name
 
 
-def tracked(dataset: Path, run: Path, first: int, init: Path, n: int) -> Path:
+def tracked(dataset: Path, run: Path, first: int, init: Path, n: int, **options) -> Path:
     if not complete(run, "track.json"):
         api.track_dataset(dataset, run, frames=f"{first}:{n}", init=str(init), body=str(init), fps=FPS,
-                          preset="bihs", resume=run.exists())
+                          preset="bihs", resume=run.exists(), **options)
     return run
 
 
@@ -161,12 +163,13 @@ def main() -> None:
     excluded = segmented("masks_excluded", exclude_track=str(tight), **TIGHT)
     control = write_rendered_masks(sil, data, first, OUT / "control_masks")
     rows, curves = [], {}
-    for label, dataset, run in (
-            ("real footage: default codebook", masks, OUT / "track"),
-            ("real footage: tight codebook", OUT / "masks_tight", tight),
-            ("real footage: tight codebook, tight track's body excluded", excluded, OUT / "track_excluded"),
-            ("control: masks rendered from the retargeted keypoints", control, OUT / "control_track")):
-        tracked(dataset, run, first, init, n)
+    for label, dataset, run, options in (
+            ("real footage: default codebook", masks, OUT / "track", {}),
+            ("real footage: tight codebook", OUT / "masks_tight", tight, {}),
+            ("real footage: tight codebook, tight track's body excluded", excluded, OUT / "track_excluded", {}),
+            ("real footage: the same, environment model", excluded, OUT / "track_environment", {"environment": True}),
+            ("control: masks rendered from the retargeted keypoints", control, OUT / "control_track", {})):
+        tracked(dataset, run, first, init, n, **options)
         iou = best_shift(sil, open_dataset(dataset, FPS), [shift])[1][shift]
         ours = joints(run / "poses.npz", names)                   # video frames first..
         m = min(len(ours), len(theirs))
@@ -178,7 +181,7 @@ def main() -> None:
     retargeted = np.linalg.norm(joints(fit, names) - theirs, axis=-1) * 1000.0
     plot_errors(OUT / "distances.png", curves, FPS, first,
                 title="our joints vs Pose2Sim's keypoints (neither is ground truth)")
-    footage_overlay(OUT / "track_excluded")
+    footage_overlay(OUT / "track_environment")
     lines = ["# Pose2Sim demo: our tracking vs Pose2Sim's keypoints (a peer system, not ground truth)", "",
              f"4 real cameras, 1/4 size ({', '.join(f'{c.size[0]}x{c.size[1]}' for c in data.cameras)}), "
              f"60 Hz, BIHS; compared joints: {', '.join(JOINTS)}", "",
