@@ -28,7 +28,8 @@ Runs BIHS (initialised from the ground truth of the first frame) per seed on
                                  which each excludes the other's first-round track (--exclude)
   two people, person P, joint tracking, environment model   both people tracked together
                                  (--people 0 1): frame by frame, each without the other's
-                                 silhouette at the other's latest estimate (one pass, no rounds)
+                                 silhouette at the other's latest estimate, except where its own
+                                 last estimate is in front (one pass, no rounds)
   kitchen, perfect dynamic-object filter    the control: eqs 5.7-5.9 with the scene's true
                                  dynamic-object pixels in place of I_H (what a flawless appearance
                                  model would give; the rest of the error is the information the
