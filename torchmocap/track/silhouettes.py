@@ -36,19 +36,30 @@ class BodySilhouettes:
         self.cameras = list(cameras)
         self.renderers = [SilhouetteRenderer([cam], ell) for cam in self.cameras]   # one camera at a time
         self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2) if margin else None
+        self._posed: dict[bytes, object] = {}
+
+    def _kinematics(self, pose: torch.Tensor):
+        """The kinematics of a ``(87,)`` pose; the last two poses' are kept, since every camera
+        (and a joint run's depth test) asks for the same pose again."""
+        key = pose.detach().double().numpy().tobytes()
+        if key not in self._posed:
+            if len(self._posed) >= 2:
+                self._posed.pop(next(iter(self._posed)))
+            with torch.no_grad():
+                self._posed[key] = self.model(pose.detach().double().reshape(1, -1))
+        return self._posed[key]
 
     def draw(self, pose: torch.Tensor, camera: int) -> np.ndarray:
         """The ``(H, W)`` bool widened silhouette of the ``(87,)`` pose in camera ``camera``."""
         w, h = self.cameras[camera].size
         with torch.no_grad():
-            m = self.renderers[camera].render(self.model(pose.double().reshape(1, -1)))[0, 0, :h, :w].numpy()
+            m = self.renderers[camera].render(self._kinematics(pose))[0, 0, :h, :w].numpy()
         return (cv2.dilate(m.astype(np.uint8), self.kernel) if self.kernel is not None else m).astype(bool)
 
     def depth(self, pose: torch.Tensor, camera: int, pixels: np.ndarray) -> np.ndarray:
         """``(P,)`` camera depth (m) of the body's surface at ``(P, 2)`` pixels (x, y) of camera
         ``camera`` (inf where the body is not), by exact ray casting of its ellipsoids."""
-        with torch.no_grad():
-            centres, axes = posed_ellipsoids(self.model(pose.double().reshape(1, -1)), self.ellipsoids)
+        centres, axes = posed_ellipsoids(self._kinematics(pose), self.ellipsoids)
         return ray_ellipsoid_depth(centres[0].numpy(), axes[0].numpy(), self.cameras[camera],
                                    np.asarray(pixels, float).reshape(-1, 2))[0]
 
