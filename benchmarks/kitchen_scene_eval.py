@@ -9,6 +9,10 @@ I_B), and a cupboard door beside the subject (``torchmocap.sim.objects.default_d
 swings open between 1 and 2.5 s and stays open: where it swings to and where it swung from
 are foreground for the remaining 7.5 s.  The subject wears skin / a blue shirt / dark
 trousers / shoes, the counter is wood-coloured (close to shaded skin: a deliberate confusion).
+The blocking layer I_B marks the counter and the door's closed position, as a user marks the
+furniture that may hide the person (thesis 5.2.2; ``SceneOptions.mark_doors``): in camera 1 the
+open door stands where the plate has the closed one, so a forearm behind it leaves no trace in
+I_F.
 
 Runs BIHS (initialised from the ground truth of the first frame) per seed on
 
@@ -20,6 +24,8 @@ Runs BIHS (initialised from the ground truth of the first frame) per seed on
                                  head (eqs 5.1-5.4, the default --colour-term head)
   kitchen, environment, no colour term        the same with --colour-term off
   kitchen, environment, refined every 25 frames   --appearance-refresh 25
+  kitchen, environment model, door not marked      the environment model on a kitchen whose I_B
+                                 marks the counter only (``mark_doors=False``)
   two people, person P, blocking layers / environment model   the kitchen with a second person
                                  (CMU 14_14 from 20 s, another subject, moved by (-0.9, -0.5) m,
                                  in a red shirt and khaki trousers) who passes close by; each
@@ -82,7 +88,8 @@ RUNS = [("unoccluded", "clean", {}),
         ("kitchen, blocking layers", "kitchen", {}),
         ("kitchen, environment model", "kitchen", {"environment": True}),
         ("kitchen, environment, no colour term", "kitchen", {"environment": True, "colour_term": "off"}),
-        ("kitchen, environment, refined every 25 frames", "kitchen", {"environment": True, "appearance_refresh": 25})]
+        ("kitchen, environment, refined every 25 frames", "kitchen", {"environment": True, "appearance_refresh": 25}),
+        ("kitchen, environment model, door not marked", "unmarked", {"environment": True})]
 
 
 def _row(label: str, per_seed: list[dict]) -> dict:
@@ -103,7 +110,7 @@ def _seed_result(out: Path, seed: int, scene_path: Path, environment: bool, labe
             "door_pixels_human": door_leak(out, scene_path) if environment else None, **s["joint_errors_mm"]}
 
 
-def scene(name: str, kitchen: bool, duration: float, second: bool = False) -> Path:
+def scene(name: str, kitchen: bool, duration: float, second: bool = False, mark_doors: bool = True) -> Path:
     path = OUT / "scenes" / f"{name}_{duration:g}s"
     if not complete(path):
         motion = mocap_motion(SOURCE, 25.0, start=20.0, duration=duration).restricted("tracking")
@@ -115,7 +122,7 @@ def scene(name: str, kitchen: bool, duration: float, second: bool = False) -> Pa
             others = (Motion(poses, b.lengths, b.fps, b.source + " moved by (-0.9, -0.5) m"),)
         opts = SceneOptions(rig="ceiling", cameras=4, colour=True,
                             occluders=(kitchen_counter(),) if kitchen else (),
-                            dynamic_objects=(default_door(),) if kitchen else ())
+                            dynamic_objects=(default_door(),) if kitchen else (), mark_doors=mark_doors)
         write_scene(path, motion, opts, resume=True, others=others)
     return path
 
@@ -202,6 +209,7 @@ def main() -> None:
     if not SOURCE.exists():
         sys.exit(f"{SOURCE} not found: this experiment needs the CMU data of ../shared/data/cmu")
     scenes = {"clean": scene("clean", False, args.duration), "kitchen": scene("kitchen", True, args.duration),
+              "unmarked": scene("kitchen_door_unmarked", True, args.duration, mark_doors=False),
               "two": scene("two_people", True, args.duration, second=True)}
     rows, curves = [], {}
     for label, which, options in RUNS + TWO:

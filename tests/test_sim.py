@@ -16,7 +16,7 @@ from torchmocap.io.scene import frame_name, read_scene
 from torchmocap.render.silhouette import SilhouetteRenderer
 from torchmocap.sim.motion import Motion, resample_poses, resample_positions, resample_times
 from torchmocap.sim.noise import SegmentationNoise
-from torchmocap.sim.objects import default_dynamic_objects, default_occluder
+from torchmocap.sim.objects import default_door, default_dynamic_objects, default_occluder
 from torchmocap.sim.scene import SceneOptions, builtin_scene_motion, write_scene
 
 SMALL = dict(size=(96, 72))
@@ -86,6 +86,23 @@ def test_realism_controls(tmp_path):
     nz = s.render_lengths != 0
     ratio = (s.tracking_lengths[nz] / s.render_lengths[nz]).numpy()
     assert np.allclose(np.abs(ratio - 1), 0.05) and s.tracking_scale == pytest.approx(0.96)
+
+
+def test_a_doors_closed_position_is_marked_in_the_blocking_layer(tmp_path):
+    """A door stands in the background plate where a user would mark the cupboard as a
+    candidate occluder: its closed position is I_B (unless ``mark_doors=False``); a moving box
+    is not furniture and is not marked."""
+    motion = builtin_scene_motion(3)
+    door = default_door()
+    s = read_scene(write_scene(tmp_path / "door", motion, SceneOptions(**SMALL, dynamic_objects=(door,)),
+                               progress=False, sheet=False))
+    regions = [door.at(0.0).region(c) for c in s.cameras]
+    assert sum(int(r.sum()) for r in regions) > 100
+    assert all(np.array_equal(b, ~r) for b, r in zip(s.blocking(), regions))
+    unmarked = SceneOptions(**SMALL, dynamic_objects=(door,), mark_doors=False)
+    assert read_scene(write_scene(tmp_path / "unmarked", motion, unmarked, progress=False, sheet=False)).blocking() is None
+    box = SceneOptions(**SMALL, dynamic_objects=tuple(default_dynamic_objects(1)))
+    assert read_scene(write_scene(tmp_path / "box", motion, box, progress=False, sheet=False)).blocking() is None
 
 
 def test_resume_and_bad_scenes(tmp_path):

@@ -195,7 +195,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="number of moving non-human foreground objects (default: 0)")
     s.add_argument("--door", action="store_true",
                    help="add a cupboard door beside the subject that swings open between 1 and 2.5 s (a "
-                   "dynamic object: where it moves to and where it moved from become foreground)")
+                   "dynamic object: where it moves to and where it moved from become foreground); its closed "
+                   "position is marked in the blocking layer, as you would mark a cupboard that may hide the "
+                   "person")
     s.add_argument("--colour", action="store_true",
                    help="also render colour camera images (images/<cam>/NNNNNN.png: a clothed, shaded body in "
                    "a tiled room) for the appearance model and `track --environment`")

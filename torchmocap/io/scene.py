@@ -9,7 +9,7 @@ Layout of a scene folder::
     ground_truth.npz      poses (T, 87), joints (T, 37, 3) m, times (T,) s,
                           render_lengths (43,), render_scale, tracking_lengths (43,), tracking_scale
     masks/<cam>/NNNNNN.png    foreground masks I_F (0 / 255), one per frame and camera
-    blocking/<cam>.png        static blocking layer I_B (255 = use the pixel); only with occluders
+    blocking/<cam>.png        static blocking layer I_B (255 = use the pixel); only with occluders or marked doors
     dynamic/<cam>/NNNNNN.png  pixels of dynamic non-human objects (ground truth); only with them
     images/<cam>/NNNNNN.png   colour camera images (RGB PNG); only for scenes rendered in colour
     ground_truth_person<k>.npz  the same for the k-th other person (k = 1, 2, ...) of a scene of
@@ -130,8 +130,8 @@ class SceneData:
         return [read_mask(self.root / "masks" / c.name / frame_name(t), c.size) for c in self.cameras]
 
     def blocking(self) -> list[np.ndarray] | None:
-        """The static blocking layers I_B (None if the scene has no occluders)."""
-        if not self.meta["options"].get("occluders"):
+        """The static blocking layers I_B (None if the scene marks no occluders or doors)."""
+        if not (self.root / "blocking").is_dir():
             return None
         return [read_mask(self.root / "blocking" / f"{c.name}.png", c.size) for c in self.cameras]
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,7 +48,10 @@ class SceneOptions:
         scale is ``1 + pct/100``.  Both only change what the scene tells the tracker to use.
     occluders: static boxes; they hide the body where nearer to a camera, and their image
         regions are the blocking layer I_B.  dynamic_objects: moving boxes or swinging doors
-        added to I_F.  colour: also write colour camera images (:mod:`.colour`).
+        added to I_F.  mark_doors: a swinging door's closed position joins I_B too, as a user
+        marks a cupboard (thesis 5.2.2: regions that are candidates for occlusions): a door
+        that stands where the background plate has it hides the body without changing the
+        image, so I_F alone cannot tell.  colour: also write colour camera images (:mod:`.colour`).
     seed: seeds every random choice (noise per frame is seeded by (seed, frame)).
     """
 
@@ -59,6 +63,7 @@ class SceneOptions:
     scale_error_pct: float = 0.0
     occluders: tuple[Box, ...] = ()
     dynamic_objects: tuple[MovingBox | SwingingDoor, ...] = ()
+    mark_doors: bool = True
     colour: bool = False
     seed: int = 0
 
@@ -189,9 +194,13 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
         write_kitchen_labels(out / "labels.csv", np.arange(T), {k: list(v) for k, v in labels.items()})
     renderers = [SilhouetteRenderer(cams, b[1]) for b in bodies]
     box_regions = [[box.region(c) for c in cams] for box in options.occluders]   # static
-    if options.occluders:
+    marked = box_regions + [[o.at(0.0).region(c) for c in cams] for o in options.dynamic_objects
+                            if options.mark_doors and isinstance(o, SwingingDoor)]
+    if marked:
         for ci, c in enumerate(cams):
-            write_mask(out / "blocking" / f"{c.name}.png", ~np.any([r[ci] for r in box_regions], axis=0))
+            write_mask(out / "blocking" / f"{c.name}.png", ~np.any([r[ci] for r in marked], axis=0))
+    elif (out / "blocking").exists():      # left by an earlier scene in this folder
+        shutil.rmtree(out / "blocking")
     names = list(model.joint_names)
     joints = kin.joints.numpy()
     written = [out / "masks"] + ([out / "images"] if options.colour else [])
