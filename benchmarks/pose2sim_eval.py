@@ -19,7 +19,11 @@ Steps (all cached in benchmarks/results/pose2sim/):
    (the tracked body cut out of the learning frames, which removes the subject's "ghost"), and
    track that; once more with the layered environment model (``--environment``: the body's
    colours learned from the initial pose, foreground that does not look human blocked; on
-   every 10th frame it blocks 28 % of the foreground outside the retargeted body, 2 % inside).
+   every 10th frame it blocks 28 % of the foreground outside the retargeted body, 2 % inside);
+   and with foreground completion on top (``--complete-foreground 8``: near each body part of
+   the last estimate, pixels of that part's learned colours join the foreground where those
+   colours are rare around the part; it finds the standing shank again, which the codebook
+   learned as background).
 6. Control: the same tracker on masks rendered from the retargeted poses themselves
    (synthetic, noise-free).  It shows what the tracker does with these cameras and this body
    when the masks are right; it is NOT a result on real footage.
@@ -29,9 +33,9 @@ FUL/FUR, OAL/OAR, UAL/UAR, HAL/HAR of configs/retarget/pose2sim.yaml), per joint
 3-D distance in mm.
 
 Writes benchmarks/results/pose2sim/{summary.md, summary.json, distances.png} and
-track_environment/overlay_footage.mp4 (our model over the footage, for the best real-footage run).
+track_completion/overlay_footage.mp4 (our model over the footage, for the best real-footage run).
 
-Usage: python benchmarks/pose2sim_eval.py
+Usage: python benchmarks/pose2sim_eval.py [--seeds 3]
 """
 from __future__ import annotations
 
@@ -61,6 +65,7 @@ DATA = HERE.parent.parent / "shared" / "data" / "pose2sim_demo"
 OUT = HERE / "results" / "pose2sim"
 TRC = DATA / "pose2sim_output" / "S00_P00_T01_BalancingTrial_0-100.trc"
 SCALE, FPS = 0.25, 60.0
+COMPLETION = 8            # px of --complete-foreground at SCALE
 TIGHT = {"eps": 8.0, "brightness": (0.8, 1.15), "shadows": False}
 JOINTS = ("LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle",
           "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist")
@@ -138,7 +143,19 @@ def tracked(dataset: Path, run: Path, first: int, init: Path, n: int, **options)
     return run
 
 
+def distances(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
+    """``(m, 12)`` mm between a run's joints (video frames first..) and Pose2Sim's keypoints."""
+    ours = joints(run / "poses.npz", names)
+    m = min(len(ours), len(theirs))
+    return np.linalg.norm(ours[:m] - theirs[:m], axis=-1) * 1000.0
+
+
 def main() -> None:
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=3,
+                    help="tracking seeds of the runs with the environment model (default 3; the others: seed 0)")
+    args = ap.parse_args()
     if not TRC.exists():
         sys.exit(f"{TRC} not found: this benchmark needs ../shared/data/pose2sim_demo")
     masks = segmented("masks")
@@ -168,20 +185,25 @@ def main() -> None:
             ("real footage: tight codebook", OUT / "masks_tight", tight, {}),
             ("real footage: tight codebook, tight track's body excluded", excluded, OUT / "track_excluded", {}),
             ("real footage: the same, environment model", excluded, OUT / "track_environment", {"environment": True}),
+            ("real footage: the same, environment model, foreground completion", excluded, OUT / "track_completion",
+             {"environment": True, "complete_foreground": COMPLETION}),
             ("control: masks rendered from the retargeted keypoints", control, OUT / "control_track", {})):
         tracked(dataset, run, first, init, n, **options)
         iou = best_shift(sil, open_dataset(dataset, FPS), [shift])[1][shift]
-        ours = joints(run / "poses.npz", names)                   # video frames first..
-        m = min(len(ours), len(theirs))
-        d = np.linalg.norm(ours[:m] - theirs[:m], axis=-1) * 1000.0   # (m, 12) mm
+        d = distances(run, theirs, names)
         e = summarise(d)
         curves[label.split(": ")[-1]] = (d.mean(1), d.max(1))
-        rows.append({"run": label, "frames": m, "mask_iou": iou,
+        per_seed = [e.mean]
+        if options.get("environment"):                 # the best runs again with other seeds
+            for seed in range(1, args.seeds):
+                again = tracked(dataset, run.with_name(f"{run.name}_seed{seed}"), first, init, n, seed=seed, **options)
+                per_seed.append(float(distances(again, theirs, names).mean()))
+        rows.append({"run": label, "frames": len(d), "mask_iou": iou, "per_seed_mean": per_seed,
                      "per_joint_mm": dict(zip(JOINTS, d.mean(0).round(1).tolist())), **e.as_dict()})
     retargeted = np.linalg.norm(joints(fit, names) - theirs, axis=-1) * 1000.0
     plot_errors(OUT / "distances.png", curves, FPS, first,
                 title="our joints vs Pose2Sim's keypoints (neither is ground truth)")
-    footage_overlay(OUT / "track_environment")
+    footage_overlay(OUT / "track_completion")
     lines = ["# Pose2Sim demo: our tracking vs Pose2Sim's keypoints (a peer system, not ground truth)", "",
              f"4 real cameras, 1/4 size ({', '.join(f'{c.size[0]}x{c.size[1]}' for c in data.cameras)}), "
              f"60 Hz, BIHS; compared joints: {', '.join(JOINTS)}", "",
@@ -191,11 +213,16 @@ def main() -> None:
              f"Retargeting residual on the compared joints: {retargeted.mean():.1f} mm "
              "(how closely our body can follow Pose2Sim's keypoints at all)", "",
              "Mask IoU: the masks' overlap with the retargeted body's silhouettes (a fitted body, not the truth).", "",
-             "| run | frames | mask IoU | mean distance (mm) | mean of per-frame max | frames max <= 100 mm | "
+             "Mean distance: of seed 0 (the run the other columns describe); the runs with the environment model "
+             f"also with seeds 1-{args.seeds - 1}, and their mean over seeds.", "",
+             "| run | frames | mask IoU | mean distance (mm) | per seed (mm) | mean over seeds (mm) | "
+             "mean of per-frame max | frames max <= 100 mm | "
              + " | ".join(JOINTS) + " |",
-             "|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
+             "|---|---|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
     for r in rows:
-        lines.append(f"| {r['run']} | {r['frames']} | {r['mask_iou']:.3f} | {r['mean']:.1f} | {r['mean_of_max']:.1f} | "
+        seeds = " / ".join(f"{v:.1f}" for v in r["per_seed_mean"])
+        lines.append(f"| {r['run']} | {r['frames']} | {r['mask_iou']:.3f} | {r['mean']:.1f} | {seeds} | "
+                     f"{np.mean(r['per_seed_mean']):.1f} | {r['mean_of_max']:.1f} | "
                      f"{100 * r['frac_max_le_100']:.1f} % | "
                      + " | ".join(f"{r['per_joint_mm'][j]:.0f}" for j in JOINTS) + " |")
     write_summary(OUT, lines, {"shift": shift, "iou_by_shift": ious, "retarget_residual_mm": float(retargeted.mean()),

@@ -187,8 +187,12 @@ def test_layer_equations_5_7_to_5_9():
         environment_layers([f, f], [h])
 
 
-def test_track_with_the_environment_model_resumes_exactly(colour_scene, tmp_path, monkeypatch):
-    opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=8, environment=True, appearance_refresh=3)
+@pytest.mark.parametrize("extra", [{}, {"complete_foreground": 3, "learn": True}], ids=["plain", "completion"])
+def test_track_with_the_environment_model_resumes_exactly(colour_scene, tmp_path, monkeypatch, extra):
+    """Also with foreground completion and a motion graph learning online, whose no-motion
+    test compares each frame's foreground, completed, with the frame before."""
+    opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=8, environment=True, appearance_refresh=3,
+                        **extra)
     full = track(colour_scene, tmp_path / "full", opts, progress=False)
     assert full.frames == 8 and (tmp_path / "full" / "appearance.npz").exists()
     assert full.errors["mean"] < 60
@@ -219,6 +223,8 @@ def test_environment_needs_colour_images(tmp_path):
     root = write_scene(tmp_path / "s", motion, SceneOptions(size=(96, 72)), sheet=False, progress=False)
     with pytest.raises(InputError, match="colour images"):
         track(root, tmp_path / "out", TrackOptions(preset="bihs_fast", environment=True), progress=False)
+    with pytest.raises(InputError, match="needs --environment"):
+        track(root, tmp_path / "out", TrackOptions(preset="bihs_fast", complete_foreground=4), progress=False)
 
 
 def test_colour_counts_kernel_matches_the_oracle(colour_scene):
@@ -276,3 +282,67 @@ def test_colour_term_weighs_head_stages_and_eq_5_4(colour_scene):
     from torchmocap.track.particles import ParticleSet
     sampler.step(ParticleSet.uniform(space.from_full(d.poses[:1].double())), score, torch.Generator().manual_seed(0))
     assert () in calls and any(c and set(head) <= set(c) for c in calls) and None not in calls
+
+
+def _within(mask: np.ndarray, radius: float) -> np.ndarray:
+    """Pixels within Euclidean ``radius`` of the mask, written out: the union of the mask
+    shifted by every integer offset of length <= radius."""
+    h, w = mask.shape
+    r = int(radius)
+    pad = np.pad(mask, r)
+    out = np.zeros_like(mask)
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            if dy * dy + dx * dx <= radius * radius:
+                out |= pad[r + dy:r + dy + h, r + dx:r + dx + w]
+    return out
+
+
+def test_foreground_completion_matches_the_oracle_and_finds_a_missed_limb(colour_scene):
+    """`track --complete-foreground`: near each part of the pose, pixels of that part's colours
+    join the foreground.  The fast path (look-up tables, distance transforms in boxes) against
+    per-pixel bitmask tests and neighbourhoods written out; then a shank and foot that a background model
+    took for background (a leg that stood still while it learned) are found again, without
+    the room around them."""
+    from torchmocap.render.silhouette import SilhouetteRenderer
+    from torchmocap.track.environment import ForegroundCompletion
+    d, am = _learned(colour_scene)
+    t, margin = 8, 3
+    pose = d.poses[t].double()
+    comp = ForegroundCompletion(am, d.cameras, margin)
+    added = comp.pixels(d.images(t), pose)
+
+    renderer = SilhouetteRenderer(d.cameras, am.ellipsoids)
+    kin = am.model(pose[None])
+    dist, parts = am.distributions(), am.face_parts
+    for c, (cam, img) in enumerate(zip(d.cameras, d.images(t))):
+        w, h = cam.size
+        bits = colour_bits(hls_bins(img).reshape(-1, 3), am.settings.luminance)
+        body = _within(renderer.render(kin)[0, c, :h, :w].numpy(), margin)
+        expect = np.zeros((h, w), bool)
+        for p in np.unique(parts):
+            counting = dist[parts == p][(dist[parts == p] != 0).all(1)]
+            sil = renderer.render(kin, [int(p)])[0, c, :h, :w].numpy()
+            if not len(counting) or not sil.any():
+                continue
+            match = is_similar(bits[:, None, :], counting[None]).any(1).reshape(h, w)
+            ring = _within(sil, 4 * margin) & ~body
+            if not ring.any() or match[ring].mean() > comp.ring_share:
+                continue
+            expect |= match & _within(sil, margin)
+        assert np.array_equal(added[c], expect)
+
+    names = am.model.tables.part_names
+    leg = [names.index(n) for n in ("USL", "FUL")]
+    body = renderer.render(kin)[0].numpy()
+    lost = renderer.render(kin, leg)[0].numpy()
+    missed = recovered = room = total = 0
+    for c, (cam, f) in enumerate(zip(d.cameras, d.foreground(t))):
+        w, h = cam.size
+        gone = f & lost[c, :h, :w]
+        missed += int(gone.sum())
+        recovered += int((added[c] & gone).sum())
+        room += int((added[c] & ~body[c, :h, :w]).sum())
+        total += int(added[c].sum())
+    assert missed > 300 and recovered > 0.9 * missed
+    assert room < 0.02 * total

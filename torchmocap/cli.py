@@ -273,6 +273,13 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --environment: the appearance weight (thesis eqs 5.1-5.4, alpha 0.7 shape + beta 0.3 "
                    "colour) on the head only (default, the thesis's recommendation: it steadies the head's "
                    "orientation), on every body part (slower), or off")
+    t.add_argument("--complete-foreground", type=int, default=0, metavar="PX",
+                   help="with --environment: add to the foreground the pixels within PX of a body part of the "
+                   "last estimate whose colour resembles that part's learned colours, where the part's colours "
+                   "are distinctive there (default 0: off).  For footage without an empty-room recording, "
+                   "whose background model takes a body part that stands still for background; on Pose2Sim's "
+                   "demo (1/4 size), 8 px took the mean distance to Pose2Sim's keypoints over 3 seeds from 96.7 "
+                   "to 75.8 mm (benchmarks/pose2sim_eval.py)")
     t.add_argument("--proposal", metavar="CKPT",
                    help="a next-pose checkpoint (training/, e.g. checkpoints/next_pose_cmu13.pt) whose predicted "
                    "poses join the motion graph's as candidates of informed frames (with no --graph/--learn: an "
@@ -503,6 +510,7 @@ def main(argv: list[str] | None = None) -> int:
                           graph=args.graph, learn=args.learn, low_variance=args.low_variance,
                           ignore_blocking=args.no_blocking, environment=args.environment,
                           appearance_refresh=args.appearance_refresh, colour_term=args.colour_term,
+                          complete_foreground=args.complete_foreground,
                           proposal=args.proposal, proposal_informs=args.proposal_informs,
                           match_radius=args.match_radius, match_features=args.match_features,
                           joint_motion=not args.successor_poses,

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -56,9 +57,15 @@ class EnvironmentFilter:
         raise InputError(f"{self.path}: no saved appearance model of frame <= {last_frame}; "
                          "cannot resume this run with the environment model, start it again")
 
-    def layers(self, images, foreground, blocking) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """``(I'_F, I''_B)`` of a frame from its RGB ``images`` (the model must have learned)."""
-        return environment_layers(foreground, [self.model.human_mask(im) for im in images], blocking)
+    def layers(self, images, foreground, blocking, near=None) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """``(I'_F, I''_B)`` of a frame from its RGB ``images`` (the model must have learned).
+        ``near``: None, or ``(H, W)`` bool per camera, pixels that join I_F first where they are
+        not blocked (:meth:`ForegroundCompletion.pixels`)."""
+        human = [self.model.human_mask(im) for im in images]
+        if near is not None:
+            foreground = [np.asarray(f, bool) | (n & (True if blocking is None else np.asarray(b, bool)))
+                          for f, n, b in zip(foreground, near, blocking or [None] * len(human))]
+        return environment_layers(foreground, human, blocking)
 
     def learn(self, t: int, pose: torch.Tensor, images, foreground, blocking) -> None:
         """Learn from frame t (RGB ``images``) with pose ``(87,)`` if it is the first frame or a
@@ -77,6 +84,77 @@ class EnvironmentFilter:
         if self.path.exists():
             self.path.replace(self.previous)
         self.model.save(self.path, t)
+
+
+class ForegroundCompletion:
+    """Body pixels a background model missed, found again by colour: near each body part of
+    the last estimate (within ``margin`` px of its silhouette), the pixels whose colour
+    resembles that part's learned colours join I_F.  Where the part's colours are not
+    distinctive -- they also match more than ``ring_share`` of the pixels around it that are
+    away from the body (within ``4 * margin`` px of the part, beyond ``margin`` px of the whole
+    body) -- the part adds nothing in that camera.  Distances are Euclidean, in pixels.
+
+    Args:
+        appearance: the run's appearance model; cameras: the cameras; margin: see above;
+        ring_share: see above.
+    """
+
+    def __init__(self, appearance: AppearanceModel, cameras, margin: int, ring_share: float = 0.05):
+        from ..render.silhouette import SilhouetteRenderer
+        if margin < 1:
+            raise InputError(f"--complete-foreground needs a margin of >= 1 px, got {margin}")
+        self.appearance, self.cameras, self.margin = appearance, list(cameras), int(margin)
+        self.renderer = SilhouetteRenderer(self.cameras, appearance.ellipsoids)
+        self.ring_share = float(ring_share)
+        self._luts, self._version = {}, -1
+
+    def _part_luts(self) -> dict:
+        """``{part: (32768,) bool}`` of the parts with counting triangles."""
+        from ..observe.colour import similar_lut
+        if self._version != self.appearance.version:
+            dist, parts = self.appearance.distributions(), self.appearance.face_parts
+            self._luts = {}
+            for p in np.unique(parts):
+                d = dist[parts == p]
+                d = d[(d != 0).all(1)]
+                if len(d):
+                    self._luts[int(p)] = similar_lut(d, self.appearance.settings.luminance)
+            self._version = self.appearance.version
+        return self._luts
+
+    @staticmethod
+    def _distance(mask: np.ndarray) -> np.ndarray:
+        """``(H, W)`` float32 Euclidean distance (px) of every pixel to the nearest pixel of ``mask``."""
+        return cv2.distanceTransform((mask == 0).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+
+    def pixels(self, images, pose: torch.Tensor) -> list[np.ndarray]:
+        """``(H, W)`` bool per camera: the pixels to add, for RGB ``images`` and the ``(87,)`` pose."""
+        from ..observe.colour import hls_bins, voxel_index
+        luts = self._part_luts()
+        with torch.no_grad():
+            kin = self.appearance.model(pose.detach().double().reshape(1, -1))
+            whole = self.renderer.render(kin)[0].numpy().astype(np.uint8)
+            per_part = {p: self.renderer.render(kin, [p])[0].numpy().astype(np.uint8) for p in luts}
+        out = []
+        reach = 4 * self.margin
+        for c, (cam, img) in enumerate(zip(self.cameras, images)):
+            w, h = cam.size
+            vox = voxel_index(hls_bins(np.asarray(img, np.uint8)))
+            body = self._distance(whole[c, :h, :w]) <= self.margin
+            add = np.zeros((h, w), bool)
+            for p, lut in luts.items():
+                x, y, bw, bh = cv2.boundingRect(per_part[p][c, :h, :w])
+                if not bw:
+                    continue
+                box = (slice(max(y - reach, 0), y + bh + reach), slice(max(x - reach, 0), x + bw + reach))
+                d = self._distance(per_part[p][c, :h, :w][box])     # every pixel within reach is in the box
+                ring = (d <= reach) & ~body[box]
+                match = lut[vox[box]]
+                if not ring.any() or match[ring].mean() > self.ring_share:
+                    continue
+                add[box] |= match & (d <= self.margin)
+            out.append(add)
+        return out
 
 
 COLOUR_TERMS = ("head", "body", "off")

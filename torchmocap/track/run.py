@@ -66,10 +66,12 @@ class TrackOptions:
     layered environment model).  environment: filter the foreground with the appearance model
     and eqs 5.7-5.9 (needs colour images); appearance_refresh: frames between its refinements;
     colour_term: with ``environment``, the appearance weight of eqs 5.1-5.4 on the ``"head"``
-    (the thesis's recommendation), the whole ``"body"``, or ``"off"``.  proposal: a next-pose
-    checkpoint whose predictions join the graph's as candidates of informed frames
-    (:mod:`torchmocap.motion.proposal`); proposal_informs: its candidates alone make a frame
-    informed (without a graph: every moving frame).  person: in a scene of several people, whose
+    (the thesis's recommendation), the whole ``"body"``, or ``"off"``; complete_foreground:
+    with ``environment``, pixels within this many px of a part of the last estimate that look
+    like that part join the foreground (0: off; :class:`.environment.ForegroundCompletion`).
+    proposal: a next-pose checkpoint whose predictions join the graph's as candidates of
+    informed frames (:mod:`torchmocap.motion.proposal`); proposal_informs: its candidates alone
+    make a frame informed (without a graph: every moving frame).  person: in a scene of several people, whose
     ground truth initialises and scores the run (the others are, to this run, dynamic objects);
     exclude: finished tracks of the other people, whose silhouettes are removed and blocked
     (:class:`.environment.OtherPeople`); people: the people of a joint run
@@ -105,6 +107,7 @@ class TrackOptions:
     environment: bool = False
     appearance_refresh: int = 0
     colour_term: str = "head"
+    complete_foreground: int = 0
     proposal: str | None = None
     proposal_informs: bool = False
     person: int = 0
@@ -134,7 +137,7 @@ def _atomic_json(path: Path, data: dict) -> None:
 
 
 #: options added since runs were first written, with the values that give the older behaviour
-LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0, "people": []}
+LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0, "people": [], "complete_foreground": 0}
 #: options that only matter to runs with a motion model
 MOTION_OPTIONS = ("match_features", "match_radius", "joint_motion")
 
@@ -253,6 +256,11 @@ class _Run:
         stop = len(data) if opts.stop is None else min(opts.stop, len(data))
         if not 0 <= opts.start < stop:
             raise InputError(f"frame range {opts.start}..{stop - 1} is empty (the dataset has {len(data)} frames)")
+        if opts.complete_foreground < 0:
+            raise InputError(f"--complete-foreground {opts.complete_foreground}: give a margin in px (0: off)")
+        if opts.complete_foreground and not opts.environment:
+            raise InputError("--complete-foreground needs --environment (it finds body pixels by the "
+                             "appearance model's colours)")
         template, x0, refine = _initial(opts, data, model, space)
         predictor = None
         if opts.graph or opts.learn or opts.proposal:
@@ -287,7 +295,9 @@ class _Run:
                 tracker.colour = ColourTerm(env.model, tracker.renderer, tracker.fk, space, opts.colour_term)
         self.data, self.out, self.opts, self.model, self.scale = data, out, opts, model, scale
         self.tracker, self.predictor, self.env, self.template, self.refine = tracker, predictor, env, template, refine
+        self.x0 = x0[0]                   # the estimate before the first frame (Tracker.start)
         self.stop = stop
+        self._near = None
         self.meta = {"format": "torchmocap-track", "version": 1, "dataset": str(Path(dataset).resolve()),
                      "options": opts.to_json(), "sampler": sampler.summary(), "fps": data.fps,
                      "frames": [opts.start, stop], "lengths": model.lengths.tolist(), "scale": scale,
@@ -317,8 +327,10 @@ class _Run:
             if predictor is not None:
                 _restore_predictor(out, rows[-1]["frame"], predictor, str(st["predictor"]), self.opts.learn)
                 previous, blk = self.layers(rows[-1]["frame"])      # for the no-motion test
-                if env is not None:
-                    previous = env.layers(self.data.images(rows[-1]["frame"]), previous, blk)[0]
+                if env is not None:                                 # as that frame had it
+                    images = self.data.images(rows[-1]["frame"])
+                    before = torch.tensor(rows[-2]["reduced"], dtype=torch.float64) if len(rows) > 1 else self.x0
+                    previous = env.layers(images, previous, blk, self.near_body(images, before))[0]
             self.tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
                                  torch.from_numpy(st["last"]), previous,
                                  [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows])
@@ -341,6 +353,17 @@ class _Run:
             fg, blk = others.remove(t, fg, blk)
         return fg, blk
 
+    def near_body(self, images, reduced: torch.Tensor | None = None) -> list[np.ndarray] | None:
+        """``--complete-foreground``: the pixels of RGB ``images`` near the last estimate (or the
+        reduced pose ``reduced``) that look like its parts (None when it is off)."""
+        if not self.opts.complete_foreground:
+            return None
+        if self._near is None:
+            from .environment import ForegroundCompletion
+            self._near = ForegroundCompletion(self.env.model, self.data.cameras, self.opts.complete_foreground)
+        x = self.tracker.last if reduced is None else reduced
+        return self._near.pixels(images, self.tracker.space.to_full(x[None].double(), self.template)[0])
+
     def step(self) -> FrameResult:
         """Track the next frame and write it (frames.jsonl, state.npz)."""
         t, env, opts = self.next_frame, self.env, self.opts
@@ -351,7 +374,7 @@ class _Run:
             if env.learned_at is None and opts.init != "default":        # learn from the initial pose
                 env.learn(t, self.template, images, fg, blk)
             if env.learned_at is not None:
-                fg, blk = env.layers(images, fg, blk)
+                fg, blk = env.layers(images, fg, blk, self.near_body(images))
                 colour = images
         r = self.tracker.track(t, fg, blk, self.refine if t == opts.start else 1, images=colour)
         if env is not None:
