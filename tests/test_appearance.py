@@ -187,21 +187,39 @@ def test_layer_equations_5_7_to_5_9():
         environment_layers([f, f], [h])
 
 
-@pytest.mark.parametrize("extra", [{}, {"complete_foreground": 3, "learn": True}], ids=["plain", "completion"])
-def test_track_with_the_environment_model_resumes_exactly(colour_scene, tmp_path, monkeypatch, extra):
+@pytest.mark.parametrize("extra, crash_at, learned_at", [
+    ({}, 6, 3),
+    ({"complete_foreground": 3, "learn": True}, 6, 3),
+    ({"complete_foreground": 3, "learn": True, "init": "default"}, 2, 0)], ids=["plain", "completion", "rough-start"])
+def test_track_with_the_environment_model_resumes_exactly(colour_scene, tmp_path, monkeypatch, extra, crash_at,
+                                                          learned_at):
     """Also with foreground completion and a motion graph learning online, whose no-motion
-    test compares each frame's foreground, completed, with the frame before."""
+    test compares each frame's foreground, completed, with the frame before; and from the
+    rough default start, where the first frame is tracked before the appearance model learns
+    (so its foreground is not filtered), cut right after it."""
     opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=8, environment=True, appearance_refresh=3,
                         **extra)
-    full = track(colour_scene, tmp_path / "full", opts, progress=False)
-    assert full.frames == 8 and (tmp_path / "full" / "appearance.npz").exists()
-    assert full.errors["mean"] < 60
-    calls = {"n": 0}
     original = Tracker.track
+    seen = {}                           # frame -> the previous frame's foreground the tracker holds
+
+    def record(store):
+        def track_frame(self, frame, *a, **k):
+            prev = getattr(self, "_previous_fg", None)
+            store[frame] = None if prev is None else [m.copy() for m in prev]
+            return original(self, frame, *a, **k)
+        return track_frame
+
+    monkeypatch.setattr(Tracker, "track", record(seen))
+    full = track(colour_scene, tmp_path / "full", opts, progress=False)
+    monkeypatch.setattr(Tracker, "track", original)
+    assert full.frames == 8 and (tmp_path / "full" / "appearance.npz").exists()
+    if "init" not in extra:
+        assert full.errors["mean"] < 60
+    calls = {"n": 0}
 
     def crash(self, *a, **k):
         calls["n"] += 1
-        if calls["n"] == 6:
+        if calls["n"] == crash_at:
             raise KeyboardInterrupt
         return original(self, *a, **k)
 
@@ -209,8 +227,14 @@ def test_track_with_the_environment_model_resumes_exactly(colour_scene, tmp_path
     with pytest.raises(KeyboardInterrupt):
         track(colour_scene, tmp_path / "cut", opts, progress=False)
     monkeypatch.setattr(Tracker, "track", original)
-    assert int(np.load(tmp_path / "cut" / "appearance.npz")["frame"]) == 3
+    assert int(np.load(tmp_path / "cut" / "appearance.npz")["frame"]) == learned_at
+    resumed = {}
+    monkeypatch.setattr(Tracker, "track", record(resumed))
     track(colour_scene, tmp_path / "cut", opts, resume=True, progress=False)
+    monkeypatch.setattr(Tracker, "track", original)
+    first = crash_at - 1                # the first frame tracked after the cut
+    if seen[first] is not None:         # runs with a motion model keep it for the no-motion test
+        assert all(np.array_equal(x, y) for x, y in zip(seen[first], resumed[first]))
     a = np.load(tmp_path / "full" / "poses.npz")["poses"]
     assert np.array_equal(a, np.load(tmp_path / "cut" / "poses.npz")["poses"])
     assert json.loads((tmp_path / "full" / "track.json").read_text())["options"]["environment"]

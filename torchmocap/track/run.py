@@ -327,7 +327,9 @@ class _Run:
             if predictor is not None:
                 _restore_predictor(out, rows[-1]["frame"], predictor, str(st["predictor"]), self.opts.learn)
                 previous, blk = self.layers(rows[-1]["frame"])      # for the no-motion test
-                if env is not None:                                 # as that frame had it
+                # filtered as that frame was: a rough start learns its colours after its first frame
+                rough_first = self.opts.init == "default" and rows[-1]["frame"] == self.opts.start
+                if env is not None and not rough_first:
                     images = self.data.images(rows[-1]["frame"])
                     before = torch.tensor(rows[-2]["reduced"], dtype=torch.float64) if len(rows) > 1 else self.x0
                     previous = env.layers(images, previous, blk, self.near_body(images, before))[0]
