@@ -61,11 +61,10 @@ class EnvironmentFilter:
         """``(I'_F, I''_B)`` of a frame from its RGB ``images`` (the model must have learned).
         ``near``: None, or ``(H, W)`` bool per camera, pixels that join I_F first where they are
         not blocked (:meth:`ForegroundCompletion.pixels`)."""
-        human = [self.model.human_mask(im) for im in images]
         if near is not None:
-            foreground = [np.asarray(f, bool) | (n & (True if blocking is None else np.asarray(b, bool)))
-                          for f, n, b in zip(foreground, near, blocking or [None] * len(human))]
-        return environment_layers(foreground, human, blocking)
+            usable = near if blocking is None else [n & np.asarray(b, bool) for n, b in zip(near, blocking)]
+            foreground = [np.asarray(f, bool) | u for f, u in zip(foreground, usable)]
+        return environment_layers(foreground, [self.model.human_mask(im) for im in images], blocking)
 
     def learn(self, t: int, pose: torch.Tensor, images, foreground, blocking) -> None:
         """Learn from frame t (RGB ``images``) with pose ``(87,)`` if it is the first frame or a

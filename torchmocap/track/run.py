@@ -71,8 +71,9 @@ class TrackOptions:
     like that part join the foreground (0: off; :class:`.environment.ForegroundCompletion`).
     proposal: a next-pose checkpoint whose predictions join the graph's as candidates of
     informed frames (:mod:`torchmocap.motion.proposal`); proposal_informs: its candidates alone
-    make a frame informed (without a graph: every moving frame).  person: in a scene of several people, whose
-    ground truth initialises and scores the run (the others are, to this run, dynamic objects);
+    make a frame informed (without a graph: every moving frame).  person: in a scene of several
+    people, whose ground truth initialises and scores the run (the others are, to this run,
+    dynamic objects);
     exclude: finished tracks of the other people, whose silhouettes are removed and blocked
     (:class:`.environment.OtherPeople`); people: the people of a joint run
     (:func:`track_people`; each person's own run records it).  score_scale, informed_scale:
