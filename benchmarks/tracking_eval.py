@@ -13,14 +13,19 @@ ground truth of the first frame, seed 0):
             5 % shape mismatch (inner lengths +-5 %, outer scale +5 %)
   clips     BIHS on 8 noise-free 10 s clips of all three CMU sessions (robustness: the share of
             frames whose largest joint error is <= 100 mm, per clip and over all of them)
+  sessions  BIHS on the whole sessions 13_29, 13_30 and 14_14 (about 960 frames each; the scenes
+            of benchmarks/activity_eval.py) with --seeds, started from the ground truth of
+            frame 0: the issue's robustness target per sequence and seed; each run also
+            evaluated after the temporal smoothing of `track --smooth W` for --smooth-windows
 
 Writes benchmarks/results/tracking/<experiment>/{summary.md, summary.json, errors.png} and
 every run's result folder.  Scenes are cached under benchmarks/results/tracking/scenes.
 
 Result folders are reused (an interrupted experiment continues); delete them to re-measure.
 
-Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism clips]
+Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism clips sessions]
            [--source ../shared/data/cmu/13_29.amc] [--start 20] [--duration 10]
+           [--seeds 0 1 2] [--smooth-windows 3 5] [--presets bihs ...]
 """
 from __future__ import annotations
 
@@ -57,6 +62,54 @@ def run(scene_path: Path, out: Path, preset: str) -> dict:
             "evaluations_per_frame": s.evaluations_per_frame, **s.errors, "_errors": errs}
 
 
+def smoothed(out: Path, scene_path: Path, window: int) -> dict:
+    """Joint-error summary of a finished run's poses after ``track --smooth window``."""
+    from torchmocap.body.smoothing import smooth_poses
+    from torchmocap.evaluate.metrics import joint_errors, summarise
+    from torchmocap.io.poses import load_pose_sequence
+    from torchmocap.io.scene import read_scene
+    seq = load_pose_sequence(out / "poses.npz")
+    model = seq.model()
+    poses = smooth_poses(model, seq.poses.double(), window)
+    return summarise(joint_errors(model, poses, read_scene(scene_path).joints[:len(poses)])).as_dict()
+
+
+def sessions(args) -> None:
+    """The ``sessions`` experiment: every preset x session x seed, raw and smoothed."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from activity_eval import scene as session_scene
+    rows = []
+    for preset in args.presets:
+        for session in ("13_29", "13_30", "14_14"):
+            sc = session_scene(session)
+            for seed in args.seeds:
+                out = OUT / "sessions" / f"{preset}_{session}_seed{seed}"
+                s = api.track_dataset(sc, out, preset=preset, seed=seed, resume=True)
+                row = {"preset": preset, "session": session, "seed": seed, "frames": s.frames,
+                       "seconds_per_frame": s.seconds_per_frame, **s.errors}
+                for w in args.smooth_windows:
+                    row[f"smooth{w}"] = smoothed(out, sc, w)
+                rows.append(row)
+    head = " | ".join(f"--smooth {w}: mean / <= 100 mm" for w in args.smooth_windows)
+    lines = ["# BIHS on whole CMU sessions, 3 cameras, noise-free, from the ground truth of frame 0", ""]
+    for preset in args.presets:
+        sel = [r for r in rows if r["preset"] == preset]
+        counts = [f"{sum(r['frac_max_le_100'] >= 0.99 for r in sel)}/{len(sel)} raw"] + \
+                 [f"{sum(r[f'smooth{w}']['frac_max_le_100'] >= 0.99 for r in sel)}/{len(sel)} with --smooth {w}"
+                  for w in args.smooth_windows]
+        lines.append(f"- {preset}: runs with >= 99 % of frames within 100 mm: {', '.join(counts)}; mean error "
+                     f"{np.mean([r['mean'] for r in sel]):.1f} mm raw")
+    lines += ["", f"| preset | session | seed | frames | s/frame | mean (mm) | frames max <= 100 mm | "
+              f"longest run > 100 mm | {head} |", "|---|---|---|---|---|---|---|---|" +
+              "---|" * len(args.smooth_windows)]
+    for r in rows:
+        sm = " | ".join(f"{r[f'smooth{w}']['mean']:.1f} / {100 * r[f'smooth{w}']['frac_max_le_100']:.2f} %"
+                        for w in args.smooth_windows)
+        lines.append(f"| {r['preset']} | {r['session']} | {r['seed']} | {r['frames']} | {r['seconds_per_frame']:.3f} | "
+                     f"{r['mean']:.1f} | {100 * r['frac_max_le_100']:.2f} % | {r['longest_run_over_100']} | {sm} |")
+    write_summary(OUT / "sessions", lines, rows)
+
+
 def report(name: str, rows: list[dict], label_key: str, title: str, fps: float) -> None:
     d = OUT / name
     d.mkdir(parents=True, exist_ok=True)
@@ -76,11 +129,15 @@ def report(name: str, rows: list[dict], label_key: str, title: str, fps: float) 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--experiments", nargs="+", default=["samplers", "cameras", "realism"],
-                    choices=["samplers", "cameras", "realism", "clips"])
+                    choices=["samplers", "cameras", "realism", "clips", "sessions"])
     ap.add_argument("--source", type=Path, default=ROOT.parent / "shared" / "data" / "cmu" / "13_29.amc")
     ap.add_argument("--start", type=float, default=20.0, help="clip start (s)")
     ap.add_argument("--duration", type=float, default=10.0, help="clip length (s)")
-    ap.add_argument("--presets", nargs="+", default=SAMPLERS, help="samplers to compare")
+    ap.add_argument("--presets", nargs="+", help=f"samplers to compare (default: {' '.join(SAMPLERS)}; "
+                    "bihs for sessions)")
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds of the sessions experiment")
+    ap.add_argument("--smooth-windows", nargs="+", type=int, default=[3, 5],
+                    help="smoothing windows the sessions experiment also evaluates (track --smooth W)")
     args = ap.parse_args()
     if not args.source.exists():
         sys.exit(f"{args.source} not found: this experiment needs the CMU data of ../shared/data/cmu")
@@ -88,7 +145,7 @@ def main() -> None:
     fps = 25.0
     if "samplers" in args.experiments:
         sc = scene(f"{tag}_3cam", args.source, args.start, args.duration, cameras=3)
-        rows = [run(sc, OUT / "samplers" / p, p) for p in args.presets]
+        rows = [run(sc, OUT / "samplers" / p, p) for p in args.presets or SAMPLERS]
         report("samplers", rows, "preset", f"Samplers, {tag}, 3 cameras, noise-free", fps)
     if "cameras" in args.experiments:
         rows = []
@@ -111,6 +168,9 @@ def main() -> None:
         ok = sum(r["frac_max_le_100"] * r["frames"] for r in rows)
         report("clips", rows, "clip", f"BIHS on {len(rows)} CMU clips, 3 cameras, noise-free: "
                f"{100 * ok / n:.1f} % of all {n} frames with max <= 100 mm", fps)
+    if "sessions" in args.experiments:
+        args.presets = args.presets or ["bihs"]
+        sessions(args)
 
 
 if __name__ == "__main__":
