@@ -13,8 +13,8 @@ ground truth of the first frame, seed 0):
             5 % shape mismatch (inner lengths +-5 %, outer scale +5 %)
   clips     BIHS on 8 noise-free 10 s clips of all three CMU sessions (robustness: the share of
             frames whose largest joint error is <= 100 mm, per clip and over all of them)
-  sessions  BIHS on the whole sessions 13_29, 13_30 and 14_14 (about 960 frames each; the scenes
-            of benchmarks/activity_eval.py) with --seeds, started from the ground truth of
+  sessions  BIHS on the whole sessions 13_29, 13_30 and 14_14 (514-970 frames; the scenes of
+            benchmarks/activity_eval.py) with --seeds, started from the ground truth of
             frame 0: the issue's robustness target per sequence and seed; each run also
             evaluated after the temporal smoothing of `track --smooth W` for --smooth-windows
 
@@ -91,7 +91,8 @@ def sessions(args) -> None:
                     row[f"smooth{w}"] = smoothed(out, sc, w)
                 rows.append(row)
     head = " | ".join(f"--smooth {w}: mean / <= 100 mm" for w in args.smooth_windows)
-    lines = ["# BIHS on whole CMU sessions, 3 cameras, noise-free, from the ground truth of frame 0", ""]
+    lines = [f"# {', '.join(args.presets)} on whole CMU sessions, 3 cameras, noise-free, from the ground truth "
+             "of frame 0", ""]
     for preset in args.presets:
         sel = [r for r in rows if r["preset"] == preset]
         counts = [f"{sum(r['frac_max_le_100'] >= 0.99 for r in sel)}/{len(sel)} raw"] + \

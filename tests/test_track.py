@@ -197,6 +197,90 @@ def test_mean_estimate_wraps_pelvis_rotation(space):
     assert abs(abs(float(m[k])) - torch.pi) < 1e-9          # not 0, the naive average
 
 
+def test_swivel_jumps_resolve_and_refuse_bad_settings(tmp_path, space):
+    cfg = load_sampler("bihs_swivel", space)
+    assert load_sampler("bihs", space).stages == cfg.stages
+    assert [(space.names[a], space.names[b]) for a, b in cfg.jump_pairs] == [
+        ("OAL.rt", "UAL.rt"), ("OAR.rt", "UAR.rt"), ("OSL.rt", "USL.rt"), ("OSR.rt", "USR.rt")]
+    assert (cfg.jump_fraction, round(cfg.jump_size, 4)) == (0.1, 1.5708)
+    assert load_sampler("bihs", space).jump_pairs == load_sampler("bihs_thesis", space).jump_pairs == ()
+    assert cfg.scaled(0.25).jump_pairs == cfg.jump_pairs          # informed frames jump too
+    p = tmp_path / "s.yaml"
+    for jumps, msg in [("{pairs: [[UAL.rt, OAL.rt]], fraction: 1.5, size: 1}", r"jumps\.fraction.*\[0, 1\)"),
+                       ("{pairs: [[OAL.rt, UAL.rt]], fraction: 0.1}", r"jumps\.size.*positive angle"),
+                       ("{pairs: [OAL.rt, UAL.rt], fraction: 0.1, size: 1}", r"jumps\.pairs.*\[upper, lower\]"),
+                       ("{share: 0.1}", r"jumps.*mapping with the keys")]:
+        p.write_text("partitions: {b: ['*']}\npresets:\n  x:\n    jumps: " + jumps +
+                     "\n    stages:\n      - {params: [b], layers: 2}\n")
+        with pytest.raises(FormatError, match=msg):
+            load_sampler("x", space, p)
+
+
+def test_a_swivel_jump_keeps_a_straight_limb_and_its_hand(model, space):
+    """The pairs turn an upper limb's torsion by +a and the lower limb's by -a: with the limb
+    straight (the null pose) no part origin moves and the hand or foot keeps its orientation,
+    so the jump only changes the plane in which the elbow or knee will bend."""
+    cfg = load_sampler("bihs_swivel", space)
+    names, parents = list(model.tables.part_names), model.parents.tolist()
+    x = space.from_full(torch.zeros(1, model.full_dim, dtype=torch.float64))[0]
+    k0 = model(space.to_full(x[None], torch.zeros(model.full_dim, dtype=torch.float64)))
+    for a, b in cfg.jump_pairs:
+        lower = names.index(space.names[b].split(".")[0])               # forearm or shank
+        below = [p for p in range(len(names)) if parents[p] == lower]  # hand or foot
+        y = x.clone()
+        y[a] += 0.5
+        y[b] -= 0.5
+        k = model(space.to_full(y[None], torch.zeros(model.full_dim, dtype=torch.float64)))
+        assert below and torch.allclose(k.translations, k0.translations, atol=1e-9)
+        assert torch.allclose(k.rotations[0, below], k0.rotations[0, below], atol=1e-9), space.names[a]
+        y[b] += 1.0                                                       # one-sided: the hand turns
+        k = model(space.to_full(y[None], torch.zeros(model.full_dim, dtype=torch.float64)))
+        assert not torch.allclose(k.rotations[0, below], k0.rotations[0, below], atol=1e-3)
+
+
+def test_swivel_jumps_turn_one_pair_of_the_chosen_particles(space):
+    """Sampler._jump against a plain loop over the same random draws: the chosen particles'
+    noise moves by +a and -a (a = +-size, in units of the stage's first-layer stds) in exactly
+    one of the stage's pairs; the others keep their noise; a stage without a pair draws nothing."""
+    from dataclasses import replace
+
+    from torchmocap.track.sampler import Sampler
+    cfg = replace(load_sampler("bihs_swivel", space), jump_fraction=0.3)
+    sampler = Sampler(cfg, space, BodyModel().parents.tolist(), space.sigma(25.0))
+    stage = next(x for x in cfg.stages[2].branches[3] if x.label == "upper_arm_L+forearm_L")
+    sig = (space.sigma(25.0).double()[list(stage.params)] * stage.std).numpy()
+    pos = {i: j for j, i in enumerate(stage.params)}
+    pairs = [(pos[a], pos[b]) for a, b in cfg.jump_pairs if a in pos and b in pos]
+    assert len(pairs) == 1                        # OAL.rt with UAL.rt
+    n, d = 4000, len(stage.params)
+    noise = torch.randn(n, d, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    out = noise.clone()
+    sampler._jump(out, stage, torch.Generator().manual_seed(2))
+    g = torch.Generator().manual_seed(2)
+    pick = torch.rand(n, generator=g, dtype=torch.float64) < 0.3
+    which = torch.randint(len(pairs), (n,), generator=g)
+    sign = torch.randint(2, (n,), generator=g)
+    expected = noise.clone()
+    for r in range(n):
+        if pick[r]:
+            up, low = pairs[int(which[r])]
+            turn = (1.0 if sign[r] else -1.0) * cfg.jump_size
+            expected[r, up] += turn / sig[up]
+            expected[r, low] -= turn / sig[low]
+    assert torch.allclose(out, expected, rtol=0, atol=1e-12)
+    turned = (out - noise) * torch.from_numpy(sig)
+    moved = turned.abs() > 1e-9
+    assert abs(moved.any(1).float().mean() - 0.3) < 0.03
+    assert torch.allclose(turned[moved.any(1)][:, pairs[0][0]], -turned[moved.any(1)][:, pairs[0][1]])
+    assert torch.allclose(turned[moved].abs(), torch.full_like(turned[moved], cfg.jump_size))
+    torso = cfg.stages[0]
+    g = torch.Generator().manual_seed(3)
+    z = torch.zeros(10, len(torso.params), dtype=torch.float64)
+    sampler._jump(z, torso, g)
+    assert not z.any() and torch.equal(torch.rand(1, generator=g),
+                                       torch.rand(1, generator=torch.Generator().manual_seed(3)))
+
+
 def test_subject_is_located_from_the_masks(scene):
     sc = read_scene(scene)
     p = locate_subject(sc.cameras, sc.foreground(0))
@@ -219,7 +303,7 @@ def test_bihs_tracks_the_builtin_scene(scene, model, space):
     assert np.mean(errs) < 0.04
 
 
-@pytest.mark.parametrize("preset", ["bihs", "apf"])
+@pytest.mark.parametrize("preset", ["bihs", "bihs_swivel", "apf"])
 def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, space, preset):
     """Stages with constant diffusion run all their layers in one numba call
     (layer_kernels.anneal_layers); the one-layer-at-a-time path (torch resampling arithmetic

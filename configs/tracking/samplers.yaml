@@ -24,6 +24,11 @@
 #   beta: exponent of eq 4.29 on the relative weights (4.27) in every layer
 #   adaptive: adaptive sample sets (eqs 4.42-4.46) for every annealing stage
 #   estimate: best | mean  (the best particle, or the weighted mean of the final set)
+#   jumps: {pairs: [[upper, lower], ...], fraction: q, size: a}  swivel jumps (ours, not the
+#     thesis's): in the first layer of every annealing stage that diffuses both parameters of
+#     a pair (an upper limb's torsion and the lower limb's), a share q of the particles turns
+#     one such pair by +a and -a rad (either sign): a straight limb keeps its shape and its
+#     hand or foot, a bent one swings about the upper limb's axis
 
 # Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
 # couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.
@@ -114,6 +119,21 @@ presets:
         layers: auto
         particles: auto x2
         std: 1.5
+
+  bihs_swivel:
+    description: bihs with swivel jumps - in the first layer of every limb stage a tenth of the
+      particles turns an upper arm's or thigh's torsion by +-90 degrees and the forearm's or
+      shank's by the opposite angle (a straight limb's bending plane, which silhouettes barely
+      show, drifts; the jumps keep the true plane within reach when the limb bends again);
+      on the whole CMU sessions 0.6 mm lower mean error than bihs, as many runs within the
+      robustness target (see the README)
+    estimate: mean
+    jumps: {pairs: [[OAL.rt, UAL.rt], [OAR.rt, UAR.rt], [OSL.rt, USL.rt], [OSR.rt, USR.rt]],
+            fraction: 0.1, size: 1.5708}
+    stages:
+      - *first
+      - *legs
+      - *arms
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41

@@ -64,6 +64,13 @@ class SamplerConfig:
     adaptive: bool = False
     estimate: str = "best"
     elitist: bool = True
+    #: swivel jumps (preset key ``jumps``): in the first layer of every annealing stage that
+    #: diffuses both parameters of some of the ``jump_pairs`` (reduced indices (upper, lower):
+    #: an upper limb's torsion and the lower limb's), a share ``jump_fraction`` of the
+    #: particles turns one such pair, picked at random, by +a and -a with a = +-``jump_size`` rad
+    jump_pairs: tuple[tuple[int, int], ...] = ()
+    jump_fraction: float = 0.0
+    jump_size: float = 0.0
 
     @property
     def evaluations(self) -> int:
@@ -90,6 +97,9 @@ class SamplerConfig:
                  f"  diffusion {self.diffusion}, final std ratio {self.final_std_ratio:g}, beta "
                  f"{self.beta:g}, adaptive {self.adaptive}, estimate {self.estimate}; "
                  f"nominal {self.evaluations} evaluations per frame"]
+        if self.jump_pairs and self.jump_fraction > 0:
+            lines.append(f"  swivel jumps: {100 * self.jump_fraction:g} % of the first layer's particles, "
+                         f"+-{self.jump_size:g} rad, over {len(self.jump_pairs)} limbs")
         for s in self.stages:
             if isinstance(s, AnnealStage):
                 lines.append(f"  {s.label}: {len(s.params)} d.o.f., {s.layers} layers x {s.particles}")
@@ -211,11 +221,26 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
                 stages.append(s)
         else:
             fail("a stage needs 'params', 'sequence' or 'branches'", field)
+    jumps = p.get("jumps", {})
+    if not isinstance(jumps, dict) or set(jumps) - {"pairs", "fraction", "size"}:
+        fail("jumps must be a mapping with the keys pairs, fraction and size", "jumps")
+    pairs = jumps.get("pairs", [])
+    if not isinstance(pairs, list) or not all(isinstance(q, list) and len(q) == 2 and all(isinstance(n, str) for n in q)
+                                              for q in pairs):
+        fail("jumps.pairs must be a list of [upper, lower] parameter names (e.g. ['OAL.rt', 'UAL.rt'])", "jumps.pairs")
+    jump_pairs = tuple((space.names.index(a), space.names.index(b)) for a, b in pairs
+                       if a in space.names and b in space.names)
+    fraction, size = jumps.get("fraction", 0.0), jumps.get("size", 0.0)
+    if not isinstance(fraction, (int, float)) or not 0 <= fraction < 1:
+        fail(f"the share of jumping particles must be in [0, 1), got {fraction!r}", "jumps.fraction")
+    if not isinstance(size, (int, float)) or size < 0 or (fraction > 0 and size == 0):
+        fail(f"the jump must be a positive angle in rad, got {size!r}", "jumps.size")
     cfg = SamplerConfig(name, str(p.get("description", "")).strip(), tuple(stages),
                         diffusion=str(p.get("diffusion", "constant")),
                         final_std_ratio=float(p.get("final_std_ratio", 0.1)), beta=float(p.get("beta", 8.0)),
                         adaptive=bool(p.get("adaptive", False)), estimate=str(p.get("estimate", "best")),
-                        elitist=bool(p.get("elitist", True)))
+                        elitist=bool(p.get("elitist", True)), jump_pairs=jump_pairs,
+                        jump_fraction=float(fraction), jump_size=float(size))
     if cfg.diffusion not in DIFFUSION:
         fail(f"diffusion must be one of {DIFFUSION}, got {cfg.diffusion!r}", "diffusion")
     if cfg.estimate not in ESTIMATES:

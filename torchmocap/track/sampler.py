@@ -132,8 +132,9 @@ class Sampler:
         return ParticleSet(torch.from_numpy(x), errors.double(), torch.from_numpy(log_w))
 
     def _plan(self, stage: AnnealStage) -> tuple:
-        """A stage's constants, computed once: ``(idx, cols, sig, shrink, scales)`` with
-        ``scales (M, d)`` the constant diffusion's stds per layer."""
+        """A stage's constants, computed once: ``(idx, cols, sig, shrink, scales, jumps)`` with
+        ``scales (M, d)`` the constant diffusion's stds per layer and ``jumps (P, 2)`` the
+        positions in ``cols`` of the stage's swivel pairs (config ``jump_pairs``)."""
         plan = self._plans.get(id(stage))            # stages live as long as the config holds them
         if plan is None:
             cfg = self.config
@@ -144,12 +145,39 @@ class Sampler:
             if cfg.adaptive:
                 shrink = r ** (1.0 / M)                                       # eq 4.42
             scales = np.stack([(sig * shrink ** k).numpy() for k in range(M)])
-            plan = self._plans[id(stage)] = (idx, idx.numpy().astype(np.int64), sig, shrink, scales)
+            pos = {i: j for j, i in enumerate(stage.params)}
+            jumps = np.array([(pos[a], pos[b]) for a, b in cfg.jump_pairs if a in pos and b in pos],
+                             np.int64).reshape(-1, 2)
+            plan = self._plans[id(stage)] = (idx, idx.numpy().astype(np.int64), sig, shrink, scales, jumps)
         return plan
+
+    def _jump(self, noise: torch.Tensor, stage: AnnealStage, generator: torch.Generator) -> None:
+        """Swivel jumps, added in place to the ``(N, d)`` first-layer noise of ``stage``: a share
+        ``jump_fraction`` of the particles turns one of the stage's jump pairs, picked at
+        random, by +a (the upper limb's torsion) and -a (the lower limb's), a = +-``jump_size``
+        rad (before clamping to the limits).  A straight limb keeps its shape and its hand or
+        foot; a bent one swings its lower part about the upper part's axis.  A straight limb's
+        bending plane is invisible in silhouettes and drifts; when the elbow or knee bends again,
+        the true plane may lie further than the diffusion reaches.  Draws nothing for stages
+        without jump pairs."""
+        cfg = self.config
+        _, _, _, _, scales, jumps = self._plan(stage)
+        if not len(jumps) or cfg.jump_fraction <= 0:
+            return
+        n = noise.shape[0]
+        pick = torch.rand(n, generator=generator, dtype=torch.float64) < cfg.jump_fraction
+        which = torch.randint(len(jumps), (n,), generator=generator)
+        sign = torch.randint(2, (n,), generator=generator).double() * 2 - 1
+        rows = pick.nonzero()[:, 0]
+        pair = torch.from_numpy(jumps)[which[rows]]                      # (k, 2) columns
+        std = torch.from_numpy(scales[0])
+        turn = sign[rows] * cfg.jump_size
+        noise[rows, pair[:, 0]] += turn / std[pair[:, 0]]
+        noise[rows, pair[:, 1]] -= turn / std[pair[:, 1]]
 
     def _anneal(self, cur: ParticleSet, stage: AnnealStage, estimated, score, generator) -> ParticleSet:
         cfg = self.config
-        idx, cols, sig, shrink, scales = self._plan(stage)
+        idx, cols, sig, shrink, scales, _ = self._plan(stage)
         parts = self.render_sets(estimated | set(stage.params))
         M, N = stage.layers, stage.particles
         r = cfg.final_std_ratio
@@ -174,6 +202,8 @@ class Sampler:
             u0 = float(torch.rand(1, generator=generator, dtype=torch.float64))   # systematic resampling
             if k == 0 or cfg.diffusion == "constant":
                 noise, scale = torch.randn(n, d, generator=generator, dtype=torch.float64), sig * shrink ** k
+                if k == 0:
+                    self._jump(noise, stage, generator)
             else:
                 # Alg 4.4 line 6 with Sigma replaced by the set's (co)variance: alpha_m Sigma_{t,m+1}
                 # on the same schedule as the constant diffusion, plus a floor of (r sigma / 2)^2 so
@@ -225,15 +255,18 @@ class Sampler:
         offs = np.zeros(5, np.int64)                 # cols, scales, noise, u0, ellipsoids
         n_out = 0
         for i, ((b, s), a) in enumerate(zip(runs, args)):
-            _, c, _, _, sc = self._plan(s)
+            _, c, _, _, sc, _ = self._plan(s)
             M, N, d, E = s.layers, s.particles, len(c), len(a[1])
             plan[i] = (b, M, N, offs[0], d, offs[1], offs[2], offs[3], offs[4], E, kernels.block_size(N))
             offs += (d, M * d, M * N * d, M, E)
             cols.append(c)
             scales.append(sc.reshape(-1))
-            for _ in range(M):
+            for k in range(M):
                 u0.append(float(torch.rand(1, generator=generator, dtype=torch.float64)))
-                noise.append(torch.randn(N, d, generator=generator, dtype=torch.float64).numpy().reshape(-1))
+                z = torch.randn(N, d, generator=generator, dtype=torch.float64)
+                if k == 0:
+                    self._jump(z, s, generator)
+                noise.append(z.numpy().reshape(-1))
             parts.append(a[1])
             cl.append(a[2])
             rad.append(a[3])
