@@ -253,7 +253,10 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--particles-scale", type=float, default=1.0,
                    help="multiply every particle count of the preset (default: %(default)s)")
     t.add_argument("--smooth", type=int, default=0,
-                   help="temporal smoothing window for the exported poses, frames (default: off)")
+                   help="temporal smoothing window for the exported poses (BVH, CSV, poses_smoothed.npz "
+                   "and the errors against ground truth), frames, e.g. 5, the thesis's window: it evens "
+                   "out one- or two-frame spikes (default: off; poses.npz and frames.jsonl always hold "
+                   "the raw estimates)")
     t.add_argument("--overlay", action="store_true", help="write overlay.mp4 (model over masks)")
     t.add_argument("--no-blocking", action="store_true",
                    help="ignore the dataset's blocking layers (blocking/<cam>.png): the control experiment "
