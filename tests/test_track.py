@@ -209,6 +209,7 @@ def test_swivel_jumps_resolve_and_refuse_bad_settings(tmp_path, space):
     for jumps, msg in [("{pairs: [[UAL.rt, OAL.rt]], fraction: 1.5, size: 1}", r"jumps\.fraction.*\[0, 1\)"),
                        ("{pairs: [[OAL.rt, UAL.rt]], fraction: 0.1}", r"jumps\.size.*positive angle"),
                        ("{pairs: [OAL.rt, UAL.rt], fraction: 0.1, size: 1}", r"jumps\.pairs.*\[upper, lower\]"),
+                       ("{pairs: [[OAL.rt, UAL.tr]], fraction: 0.1, size: 1}", r"jumps\.pairs.*unknown.*UAL\.tr"),
                        ("{share: 0.1}", r"jumps.*mapping with the keys")]:
         p.write_text("partitions: {b: ['*']}\npresets:\n  x:\n    jumps: " + jumps +
                      "\n    stages:\n      - {params: [b], layers: 2}\n")

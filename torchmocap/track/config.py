@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ..body.pose import PoseSpace
+from ..body.pose import PoseSpace, full_parameter_names
 from ..config import config_dir, load_yaml
 from ..errors import FormatError, InputError
 
@@ -228,6 +228,11 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
     if not isinstance(pairs, list) or not all(isinstance(q, list) and len(q) == 2 and all(isinstance(n, str) for n in q)
                                               for q in pairs):
         fail("jumps.pairs must be a list of [upper, lower] parameter names (e.g. ['OAL.rt', 'UAL.rt'])", "jumps.pairs")
+    known = set(full_parameter_names(space.tables)) | set(space.names)
+    unknown = sorted({n for q in pairs for n in q} - known)
+    if unknown:
+        fail(f"unknown parameter names {unknown} (e.g. 'OAL.rt')", "jumps.pairs")
+    # pairs outside the active d.o.f. set (e.g. torsions it locks) are left out
     jump_pairs = tuple((space.names.index(a), space.names.index(b)) for a, b in pairs
                        if a in space.names and b in space.names)
     fraction, size = jumps.get("fraction", 0.0), jumps.get("size", 0.0)
