@@ -62,34 +62,34 @@ def run(scene_path: Path, out: Path, preset: str) -> dict:
             "evaluations_per_frame": s.evaluations_per_frame, **s.errors, "_errors": errs}
 
 
-def smoothed(out: Path, scene_path: Path, window: int) -> dict:
-    """Joint-error summary of a finished run's poses after ``track --smooth window``."""
+def smoothed(out: Path, joints, windows: list[int]) -> dict:
+    """``{"smooth<W>": joint-error summary}`` of a finished run's poses after ``track --smooth W``
+    for each window, against the ground-truth ``joints (T, >= 28, 3)``."""
     from torchmocap.body.smoothing import smooth_poses
     from torchmocap.evaluate.metrics import joint_errors, summarise
     from torchmocap.io.poses import load_pose_sequence
-    from torchmocap.io.scene import read_scene
     seq = load_pose_sequence(out / "poses.npz")
     model = seq.model()
-    poses = smooth_poses(model, seq.poses.double(), window)
-    return summarise(joint_errors(model, poses, read_scene(scene_path).joints[:len(poses)])).as_dict()
+    return {f"smooth{w}": summarise(joint_errors(model, smooth_poses(model, seq.poses.double(), w),
+                                                 joints[:len(seq.poses)])).as_dict() for w in windows}
 
 
 def sessions(args) -> None:
     """The ``sessions`` experiment: every preset x session x seed, raw and smoothed."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     from activity_eval import scene as session_scene
+
+    from torchmocap.io.scene import read_scene
     rows = []
     for preset in args.presets:
         for session in ("13_29", "13_30", "14_14"):
             sc = session_scene(session)
+            joints = read_scene(sc).joints
             for seed in args.seeds:
                 out = OUT / "sessions" / f"{preset}_{session}_seed{seed}"
                 s = api.track_dataset(sc, out, preset=preset, seed=seed, resume=True)
-                row = {"preset": preset, "session": session, "seed": seed, "frames": s.frames,
-                       "seconds_per_frame": s.seconds_per_frame, **s.errors}
-                for w in args.smooth_windows:
-                    row[f"smooth{w}"] = smoothed(out, sc, w)
-                rows.append(row)
+                rows.append({"preset": preset, "session": session, "seed": seed, "frames": s.frames,
+                             "seconds_per_frame": s.seconds_per_frame, **s.errors,
+                             **smoothed(out, joints, args.smooth_windows)})
     head = " | ".join(f"--smooth {w}: mean / <= 100 mm" for w in args.smooth_windows)
     lines = [f"# {', '.join(args.presets)} on whole CMU sessions, 3 cameras, noise-free, from the ground truth "
              "of frame 0", ""]
