@@ -23,8 +23,10 @@ from torchmocap.track.tracker import Tracker
 
 
 def test_table_5_1_examples():
-    red = hls_bins(np.array([[255, 0, 0]], np.uint8))[0]
-    assert red.tolist() == [0, 16, 31]             # hue 0, luminance 128 -> bin 16, saturation 255
+    # a bright red, luminance 132 (mid-bin: OpenCV's 8-bit HLS rounds by +-1 differently on
+    # different CPUs; pure red's luminance 127.5 sits on the bin edge): hue 0, bins 16 and 31
+    red = hls_bins(np.array([[255, 9, 9]], np.uint8))[0]
+    assert red.tolist() == [0, 16, 31]
     h, l, s = colour_bits(red[None])[0]
     assert format_bits(h) == "0" * 31 + "1" and format_bits(s) == "1" + "0" * 31
     assert format_bits(l) == "0" * 15 + "1" + "0" * 16
