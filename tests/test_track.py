@@ -282,6 +282,67 @@ def test_swivel_jumps_turn_one_pair_of_the_chosen_particles(space):
                                        torch.rand(1, generator=torch.Generator().manual_seed(3)))
 
 
+def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
+    assert load_sampler("bihs", space).recover_ratio == 0           # off unless a preset asks
+    robust = load_sampler(TrackOptions().preset, space)              # the default: bihs + jumps + recovery
+    assert robust.name == "bihs_robust" and robust.stages == load_sampler("bihs", space).stages
+    assert robust.jump_pairs == load_sampler("bihs_swivel", space).jump_pairs
+    assert (robust.recover_ratio, robust.recover_window, robust.recover_std) == (1.3, 50, 2.0)
+    p = tmp_path / "s.yaml"
+    for recover, msg in [("{ratio: 0.5}", r"recover\.ratio.*0 \(off\) or >= 1"),
+                         ("{ratio: 1.5, window: 0}", r"recover\.window.*positive"),
+                         ("{ratio: 1.5, std: -1}", r"recover\.std.*positive"),
+                         ("{ratio: 1.5, attempts: 2}", r"recover.*mapping with the keys")]:
+        p.write_text("partitions: {b: ['*']}\npresets:\n  x:\n    recover: " + recover +
+                     "\n    stages:\n      - {params: [b], layers: 2}\n")
+        with pytest.raises(FormatError, match=msg):
+            load_sampler("x", space, p)
+    p.write_text("partitions: {b: ['*']}\npresets:\n  x:\n    recover: {ratio: 1.3, window: 20, std: 3}"
+                 "\n    stages:\n      - {params: [b], layers: 2}\n")
+    cfg = load_sampler("x", space, p)
+    assert (cfg.recover_ratio, cfg.recover_window, cfg.recover_std) == (1.3, 20, 3.0)
+    assert "recovery" in cfg.summary()
+
+
+def test_a_poorly_fitting_frame_is_searched_again_and_keeps_the_better_fit(scene, model, space):
+    """With ``recover`` a frame whose estimate fits worse than ratio x the median relative
+    shape error of the last frames runs the sampler again (twice the evaluations, flag
+    ``retried``) from the set it ended with, at ``std`` x the diffusion; the frame keeps the
+    better fitting estimate, so it never fits worse than the same frame without recovery (whose
+    first search draws the same random numbers).  Below the threshold nothing changes."""
+    from dataclasses import replace
+    sc = read_scene(scene)
+    base = load_sampler("bihs_fast", space).scaled(0.3)
+    cfg = replace(base, recover_ratio=1.5, recover_window=10, recover_std=2.0)
+    x0 = space.from_full(sc.poses[:1])[0]
+    trackers = []
+    for c in (base, cfg):
+        tr = Tracker(sc.cameras, model, space, c, sc.fps, sc.poses[0], seed=0)
+        tr.start(x0)
+        for t in range(5):
+            tr.track(t, sc.foreground(t))
+        trackers.append(tr)
+    plain, rec = trackers
+    assert torch.equal(plain.last, rec.last)
+    assert len(rec._recent) == 5 and plain.retry is None
+    for t in (5, 6):
+        rec._recent.extend([rec._recent[-1] / 100] * 10)    # the last frames fitted 100x better
+        a, b = plain.track(t, sc.foreground(t)), rec.track(t, sc.foreground(t))
+        assert "retried" in b.flags and b.evaluations == 2 * a.evaluations == 2 * base.evaluations
+        assert b.shape_error <= a.shape_error
+        assert ("recovered" in b.flags) == (b.shape_error < a.shape_error)
+        assert ("recovered" in b.flags) or torch.equal(a.reduced, b.reduced)
+        plain.particles, plain.last = rec.particles, rec.last          # go on from the same set
+    from torchmocap.track.tracker import FrameScore
+    obs = rec.renderer.observe(sc.foreground(8))
+    err = float(rec.score(rec.last[None], obs)[0]) / int(obs.n_foreground.sum())
+    for factor, retried in [(1.4, False), (1.6, True)]:
+        rec._recent.clear()
+        rec._recent.extend([err / factor] * 10)
+        flags = rec._recover(obs, int(obs.n_foreground.sum()), FrameScore(rec, obs), torch.Generator().manual_seed(0))
+        assert ("retried" in flags) == retried, factor
+
+
 def test_subject_is_located_from_the_masks(scene):
     sc = read_scene(scene)
     p = locate_subject(sc.cameras, sc.foreground(0))
@@ -362,6 +423,25 @@ def test_resume_gives_the_uninterrupted_result(scene, tmp_path, monkeypatch):
     assert json.loads((tmp_path / "cut" / "track.json").read_text())["complete"] is True
     for f in ("poses.bvh", "poses.csv", "stats.csv", "errors.csv", "errors.png", "summary.json"):
         assert (tmp_path / "cut" / f).exists()
+
+
+def test_resume_with_recovery_restores_the_fit_history(scene, tmp_path, monkeypatch):
+    """The recovery test compares with the relative errors of the last frames; a resumed run
+    reads them back from frames.jsonl and retries the same frames as an uninterrupted run."""
+    from torchmocap.track.config import presets_path
+    presets = tmp_path / "presets.yaml"
+    presets.write_text(presets_path().read_text() + "  recovering:\n    recover: {ratio: 1.0, window: 3}\n"
+                       "    stages: [*first, *legs, *arms]\n")
+    opts = TrackOptions(preset="recovering", presets_file=str(presets), particles_scale=0.1, stop=9)
+    full = track(scene, tmp_path / "full", opts, progress=False)
+    rows = [json.loads(x) for x in (tmp_path / "full" / "frames.jsonl").read_text().splitlines()]
+    retried = [r["frame"] for r in rows if "retried" in r["flags"]]
+    assert full.retried == len(retried) and full.flagged == 0
+    assert 3 in retried and len(retried) < 9     # the first frame after the cut is one, not every frame
+    _interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=4)
+    track(scene, tmp_path / "cut", opts, resume=True, progress=False)
+    assert np.array_equal(np.load(tmp_path / "full" / "poses.npz")["poses"],
+                          np.load(tmp_path / "cut" / "poses.npz")["poses"])
 
 
 def test_resume_after_a_rough_start_skips_the_heading_search(scene, tmp_path, monkeypatch):

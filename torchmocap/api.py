@@ -89,7 +89,7 @@ def demo(out: str | Path = "demo_output", frames: int = 75, fps: float = 25.0,
     verts = body_mesh(kin, ell, index=0).vertices
     scene = _demo_scene(out / "scene", poses, model, fps, n_cameras, progress)
     paths["scene"] = out / "scene"
-    tracked = track_dataset(out / "scene", out / "track", preset="bihs", overlay=True, progress=progress)
+    tracked = track_dataset(out / "scene", out / "track", overlay=True, progress=progress)
     paths["tracked poses"] = out / "track" / "poses.npz"
     paths["tracked BVH"] = out / "track" / "poses.bvh"
     paths["overlay video"] = out / "track" / "overlay.mp4"

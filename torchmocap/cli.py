@@ -232,9 +232,11 @@ def _parser() -> argparse.ArgumentParser:
                        "--resume continues from the last finished frame with the same result.")
     t.add_argument("dataset", help="scene folder or mask folder")
     t.add_argument("out", help="result folder")
-    t.add_argument("--preset", default="bihs",
+    t.add_argument("--preset", default="bihs_robust",
                    help="sampler preset of configs/tracking/samplers.yaml: sir, apf, apf_vsd, apf_csd, "
-                   "ps, ihs, bihs, bihs_swivel, bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s)")
+                   "ps, ihs, bihs, bihs_swivel, bihs_robust (bihs with swivel jumps and a second search of "
+                   "poorly fitting frames, flagged retried/recovered in stats.csv), bihs_thesis, "
+                   "bihs_adaptive, bihs_fast (default: %(default)s)")
     t.add_argument("--presets-file", help="another presets YAML file (same format)")
     t.add_argument("--dof-set", default="tracking", help="d.o.f. set to track (default: %(default)s)")
     t.add_argument("--init", default="dataset",
@@ -405,7 +407,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="the sequences are video sequences (scene or mask folders with labels.csv, e.g. from "
                     "`scene --kitchen --labels`): track each first (a work unit of the same engine, into "
                     "OUT/tracks/<sequence>/, resumed on a re-run) and recognise on the tracked poses")
-    kt.add_argument("--preset", default="bihs", help="with --track: sampler preset (default: %(default)s)")
+    kt.add_argument("--preset", default="bihs_robust", help="with --track: sampler preset (default: %(default)s)")
     kt.add_argument("--init", default="dataset",
                     help="with --track: initial pose, dataset (scenes) or default (default: %(default)s)")
     kt.add_argument("--environment", action="store_true",
@@ -529,7 +531,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"tracked {s.frames} frames into {s.out}"
                       + (f" (resumed after {s.resumed_from})" if s.resumed_from else "")
                       + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "
-                      f"particle evaluations/frame, {s.flagged} flagged frames")
+                      f"particle evaluations/frame, {s.flagged} flagged frames"
+                      + (f", {s.retried} searched again ({s.recovered} fitted better)" if s.retried else ""))
                 if s.modes and (args.graph or args.learn):
                     print("modes: " + ", ".join(f"{m} {100 * v['share']:.1f} % of frames at "
                                                 f"{v['seconds_per_frame_mean']:.3f} s/frame" for m, v in s.modes.items()))

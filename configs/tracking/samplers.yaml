@@ -29,6 +29,11 @@
 #     a pair (an upper limb's torsion and the lower limb's), a share q of the particles turns
 #     one such pair by +a and -a rad (either sign): a straight limb keeps its shape and its
 #     hand or foot, a bent one swings about the upper limb's axis
+#   recover: {ratio: r, window: w, std: f}  a second search of poorly fitting frames (ours): where
+#     an uninformed frame's estimate has a relative shape error e_s / COUNT(I_F) above r (>= 1;
+#     0 = off) times the median of the last w frames, the whole strategy runs once more on the
+#     frame from the set it ended with, every diffusion std times f (default 50 frames, 2), and
+#     the better fitting estimate stays (stats.csv flags: retried, recovered)
 
 # Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
 # couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.
@@ -130,6 +135,20 @@ presets:
     estimate: mean
     jumps: {pairs: [[OAL.rt, UAL.rt], [OAR.rt, UAR.rt], [OSL.rt, USL.rt], [OSR.rt, USR.rt]],
             fraction: 0.1, size: 1.5708}
+    stages:
+      - *first
+      - *legs
+      - *arms
+
+  bihs_robust:
+    description: the default of `torchmocap track` - bihs with the swivel jumps of bihs_swivel and
+      a second search of poorly fitting uninformed frames (a relative shape error above 1.3 x the
+      median of the last 50 frames; at 2 x the diffusion std); on the whole CMU sessions 7 of 9
+      runs within the robustness target against 4 of 9 for bihs (see the README)
+    estimate: mean
+    jumps: {pairs: [[OAL.rt, UAL.rt], [OAR.rt, UAR.rt], [OSL.rt, USL.rt], [OSR.rt, USR.rt]],
+            fraction: 0.1, size: 1.5708}
+    recover: {ratio: 1.3, window: 50, std: 2.0}
     stages:
       - *first
       - *legs

@@ -71,6 +71,13 @@ class SamplerConfig:
     jump_pairs: tuple[tuple[int, int], ...] = ()
     jump_fraction: float = 0.0
     jump_size: float = 0.0
+    #: re-searching badly fitting frames (preset key ``recover``): where an uninformed frame's
+    #: relative shape error e_s / COUNT(I_F) exceeds ``recover_ratio`` (0: never) times the median
+    #: of the last ``recover_window`` frames, the strategy runs once more on the frame from the set
+    #: it ended with, every diffusion std times ``recover_std``, and the better fitting estimate stays
+    recover_ratio: float = 0.0
+    recover_window: int = 50
+    recover_std: float = 2.0
 
     @property
     def evaluations(self) -> int:
@@ -100,6 +107,9 @@ class SamplerConfig:
         if self.jump_pairs and self.jump_fraction > 0:
             lines.append(f"  swivel jumps: {100 * self.jump_fraction:g} % of the first layer's particles, "
                          f"+-{self.jump_size:g} rad, over {len(self.jump_pairs)} limbs")
+        if self.recover_ratio > 0:
+            lines.append(f"  recovery: frames fitting {self.recover_ratio:g}x worse than the median of the last "
+                         f"{self.recover_window} are searched again at {self.recover_std:g}x the diffusion std")
         for s in self.stages:
             if isinstance(s, AnnealStage):
                 lines.append(f"  {s.label}: {len(s.params)} d.o.f., {s.layers} layers x {s.particles}")
@@ -240,12 +250,23 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
         fail(f"the share of jumping particles must be in [0, 1), got {fraction!r}", "jumps.fraction")
     if not isinstance(size, (int, float)) or size < 0 or (fraction > 0 and size == 0):
         fail(f"the jump must be a positive angle in rad, got {size!r}", "jumps.size")
+    recover = p.get("recover", {})
+    if not isinstance(recover, dict) or set(recover) - {"ratio", "window", "std"}:
+        fail("recover must be a mapping with the keys ratio, window and std", "recover")
+    ratio, window, rstd = recover.get("ratio", 0.0), recover.get("window", 50), recover.get("std", 2.0)
+    if not isinstance(ratio, (int, float)) or isinstance(ratio, bool) or not (ratio == 0 or ratio >= 1):
+        fail(f"recover.ratio must be 0 (off) or >= 1, got {ratio!r}", "recover.ratio")
+    if not isinstance(window, int) or isinstance(window, bool) or window < 1:
+        fail(f"recover.window must be a positive number of frames, got {window!r}", "recover.window")
+    if not isinstance(rstd, (int, float)) or isinstance(rstd, bool) or not rstd > 0:
+        fail(f"recover.std must be a positive factor, got {rstd!r}", "recover.std")
     cfg = SamplerConfig(name, str(p.get("description", "")).strip(), tuple(stages),
                         diffusion=str(p.get("diffusion", "constant")),
                         final_std_ratio=float(p.get("final_std_ratio", 0.1)), beta=float(p.get("beta", 8.0)),
                         adaptive=bool(p.get("adaptive", False)), estimate=str(p.get("estimate", "best")),
                         elitist=bool(p.get("elitist", True)), jump_pairs=jump_pairs,
-                        jump_fraction=float(fraction), jump_size=float(size))
+                        jump_fraction=float(fraction), jump_size=float(size), recover_ratio=float(ratio),
+                        recover_window=int(window), recover_std=float(rstd))
     if cfg.diffusion not in DIFFUSION:
         fail(f"diffusion must be one of {DIFFUSION}, got {cfg.diffusion!r}", "diffusion")
     if cfg.estimate not in ESTIMATES:

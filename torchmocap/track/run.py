@@ -81,7 +81,7 @@ class TrackOptions:
     the low_variance control) score their particles (:class:`.tracker.Tracker`).
     """
 
-    preset: str = "bihs"
+    preset: str = "bihs_robust"
     dof_set: str = "tracking"
     init: str = "dataset"
     body: str = "dataset"
@@ -129,6 +129,9 @@ class TrackSummary:
     errors: dict | None
     flagged: int
     modes: dict | None = None
+    #: frames searched again for a poor fit (preset ``recover``), and of them those it improved
+    retried: int = 0
+    recovered: int = 0
 
 
 def _atomic_json(path: Path, data: dict) -> None:
@@ -336,7 +339,8 @@ class _Run:
                     previous = env.layers(images, previous, blk, self.near_body(images, before))[0]
             self.tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
                                  torch.from_numpy(st["last"]), previous,
-                                 [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows])
+                                 [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows],
+                                 [r["shape_error"] / r["foreground"] for r in rows if r["foreground"]])
         out.mkdir(parents=True, exist_ok=True)
         _atomic_json(out / "track.json", self.meta)
         if predictor is not None and self.opts.learn:
@@ -496,6 +500,10 @@ def _save_graph(out: Path, predictor, opts: TrackOptions) -> None:
         predictor.graph.save(out / "motion_graph.npz")
 
 
+#: flags of the recovery search, which :attr:`TrackSummary.flagged` does not count
+RECOVERY_FLAGS = {"retried", "recovered"}
+
+
 def _row(r: FrameResult) -> dict:
     return {"frame": r.frame, "pose": r.pose.tolist(), "reduced": r.reduced.tolist(),
             "evaluations": r.evaluations, "seconds": round(r.seconds, 6), "shape_error": r.shape_error,
@@ -535,7 +543,9 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
     secs = np.array([r["seconds"] for r in rows])
     evals = np.array([r["evaluations"] for r in rows])
     summary = TrackSummary(out, len(rows), 0, float(np.median(secs[1:] if len(secs) > 1 else secs)),
-                           float(evals.mean()), None, sum(1 for r in rows if r["flags"]), mode_summary(rows))
+                           float(evals.mean()), None, sum(1 for r in rows if set(r["flags"]) - RECOVERY_FLAGS),
+                           mode_summary(rows), sum("retried" in r["flags"] for r in rows),
+                           sum("recovered" in r["flags"] for r in rows))
     if isinstance(data, SceneData):
         from ..evaluate.metrics import joint_errors, summarise
         from ..evaluate.plots import plot_errors
@@ -552,7 +562,8 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
     _atomic_json(out / "summary.json", {"frames": len(rows), "seconds_per_frame_median": summary.seconds_per_frame,
                                         "evaluations_per_frame": summary.evaluations_per_frame,
                                         "seconds_per_frame_mean": float(secs.mean()),
-                                        "flagged_frames": summary.flagged, "modes": summary.modes,
+                                        "flagged_frames": summary.flagged, "retried_frames": summary.retried,
+                                        "recovered_frames": summary.recovered, "modes": summary.modes,
                                         "joint_errors_mm": summary.errors})
     _atomic_json(out / "track.json", {**meta, "complete": complete and len(rows) == meta["frames"][1] - meta["frames"][0]})
     return summary

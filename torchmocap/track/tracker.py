@@ -9,6 +9,7 @@ uninterrupted run would.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +28,9 @@ from .particles import ParticleSet
 from .sampler import Sampler
 
 
+#: frames of relative shape errors the recovery test needs before it compares (preset ``recover``)
+RECOVER_MIN_HISTORY = 5
+
 #: (particles, std, first-stage layers) factors of the sampler of informed frames (thesis 6.2:
 #: 200 of 800 particles, 4 of 10 layers, a quarter of the variance) and of frames without
 #: motion (a sixth of the particles and of the variance)
@@ -42,7 +46,9 @@ class FrameResult:
     evaluations: particle evaluations spent; seconds: wall time of the frame.
     shape_error: e_s of the estimate (pixels, all cameras); foreground: COUNT(I_F) over cameras.
     flags: e.g. ``"empty"`` (no foreground in any camera: the last pose is held),
-    ``"empty_camera"`` (some camera saw no foreground).
+    ``"empty_camera"`` (some camera saw no foreground), ``"retried"`` (the fit was poor, the
+    frame was searched again: the preset's ``recover``), ``"recovered"`` (and the second search
+    fitted better).
     mode: ``"uninformed"`` (the full sampler), ``"informed"`` (predictions of a motion graph,
     then the low-variance sampler) or ``"still"`` (no motion: the minimal sampler), thesis Alg 6.1.
     """
@@ -139,6 +145,11 @@ class Tracker:
         self.samplers = {"uninformed": self.sampler,
                          "informed": Sampler(sampler.scaled(*LOW_VARIANCE), space, parents, sigma),
                          "still": Sampler(sampler.scaled(*STILL), space, parents, sigma)}
+        #: the second search of a poorly fitting frame (preset key ``recover``), and the relative
+        #: shape errors of the last frames that it compares with
+        self.retry = (Sampler(sampler.scaled(1.0, sampler.recover_std), space, parents, sigma)
+                      if sampler.recover_ratio > 0 else None)
+        self._recent: deque[float] = deque(maxlen=sampler.recover_window)
         self._previous_fg = None
         #: the image scale at which each mode's sampler scores (see the class docstring)
         self.scales = {"uninformed": float(score_scale), "informed": float(informed_scale),
@@ -164,14 +175,18 @@ class Tracker:
         self.last = x0[0].clone()
 
     def restore(self, particles: ParticleSet, last: torch.Tensor, previous_foreground=None,
-                estimates: list[torch.Tensor] | None = None) -> None:
+                estimates: list[torch.Tensor] | None = None, relative_errors: list[float] | None = None) -> None:
         """Continue from a saved particle set (see :mod:`.run`); the first-frame search over
         initial hypotheses is already done.  ``previous_foreground``: the last frame's masks
         (for the no-motion test of informed tracking); ``estimates``: the ``(D,)`` estimates
-        of the finished frames, which rebuild the neural proposal's snippet history."""
+        of the finished frames, which rebuild the neural proposal's snippet history;
+        ``relative_errors``: their :attr:`FrameResult.relative_error` (frames with foreground),
+        the history of the recovery test."""
         self.particles = particles
         self.hypotheses = None
         self.last = last.double()
+        self._recent.clear()
+        self._recent.extend(float(e) for e in relative_errors or [])
         if previous_foreground is not None:
             self._previous_fg = [np.asarray(f, bool) for f in previous_foreground]
         if self.proposal is not None:
@@ -236,6 +251,8 @@ class Tracker:
             for _ in range(max(1, refine)):
                 self.particles = sampler.step(self.particles, step_score, gen)
             self.last = sampler.estimate(self.particles)
+            if mode == "uninformed":          # informed and still frames keep their cheaper search
+                flags += self._recover(obs, n_fg, step_score, gen)
             evaluations = score.evaluations + (step_score.evaluations if step_score is not score else 0)
         reduced = self.last.clone()
         pose = self.space.to_full(reduced[None], self.template)[0]
@@ -246,8 +263,29 @@ class Tracker:
         if self.proposal is not None:
             self.proposal.observe(reduced)
         err = int(self.score(reduced[None], obs)[0]) if n_fg else 0
+        if n_fg:
+            self._recent.append(err / n_fg)
         return FrameResult(frame, pose, reduced, evaluations, time.perf_counter() - t0, err, n_fg, flags,
                            mode if n_fg else "uninformed")
+
+    def _recover(self, obs, n_fg: int, score, gen) -> list[str]:
+        """The preset's ``recover`` (uninformed frames): where the estimate fits ``recover_ratio``
+        times worse (e_s relative to COUNT(I_F)) than the median of the last frames (of any mode),
+        search the frame again from the set the sampler ended with, at ``recover_std`` times the
+        diffusion, and keep the better fitting of the two sets.  Returns the frame's flags.  The
+        test costs one full-resolution evaluation, the second search the evaluations of a frame."""
+        cfg = self.sampler.config
+        if self.retry is None or len(self._recent) < min(RECOVER_MIN_HISTORY, cfg.recover_window):
+            return []
+        err = float(self.score(self.last[None], obs)[0])
+        if err <= cfg.recover_ratio * float(np.median(self._recent)) * n_fg:
+            return []
+        again = self.retry.step(self.particles, score, gen)
+        x = self.retry.estimate(again)
+        if float(self.score(x[None], obs)[0]) >= err:
+            return ["retried"]
+        self.particles, self.last = again, x
+        return ["retried", "recovered"]
 
     def _inform(self, foreground, score) -> tuple[str, int | None]:
         """Alg 6.1 lines 1-15: the mode of this frame and, for informed frames, the particle
