@@ -68,8 +68,10 @@ def test_learn_and_recognize_on_tum_layout_sequences(tmp_path, capsys):
         write_kitchen_labels(d / "labels.csv", np.arange(len(lab)), {"trunk": list(lab)})
     assert main(["learn", str(tmp_path / "train"), "--out", str(tmp_path / "g.npz")]) == 0
     assert "vertices from 1 sequences" in capsys.readouterr().out
+    # 5 s of each activity is too little for the default motion features (few snippets of
+    # stepping, matched phase by phase); eq 6.5 on raw snippets tells them apart by posture
     assert main(["recognize", str(tmp_path / "g.npz"), str(tmp_path / "test"), "--out", str(tmp_path / "r"),
-                 "--labels", str(tmp_path / "test" / "labels.csv")]) == 0
+                 "--labels", str(tmp_path / "test" / "labels.csv"), "--features", "snippet"]) == 0
     out = capsys.readouterr().out
     acc = float(out.split("frame accuracy ")[1].split(" %")[0])
     assert acc > 85

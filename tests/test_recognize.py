@@ -277,11 +277,14 @@ def test_kitchen_tracks_video_sequences_first(model, tmp_path):
         write_scene(tmp_path / "data" / name, motion, SceneOptions(size=(192, 144)), sheet=False, progress=False,
                     labels={"trunk": [k for k in order for _ in range(40)]})
     opts = {"preset": "bihs_fast", "particles_scale": 0.5}
-    res = run_kitchen(tmp_path / "data", tmp_path / "out", engine="local", workers=2, track=opts)
+    # 40 frames per activity leave step 6 snippets: too few to match its motion in another phase,
+    # while the posture (arms down or up) tells the two apart, so these tiny sequences use eq 6.5
+    res = run_kitchen(tmp_path / "data", tmp_path / "out", engine="local", workers=2, track=opts, features="snippet")
     assert sorted(res["tracking"]) == ["a", "b"] and all(v["frames"] == 80 for v in res["tracking"].values())
     assert all(v["mean_joint_error_mm"] < 40 for v in res["tracking"].values())
     assert (tmp_path / "out" / "tracks" / "a" / "labels.csv").exists()
-    truth = run_kitchen(tmp_path / "data", tmp_path / "gt", engine="local", workers=1)   # on the scenes' poses.csv
+    truth = run_kitchen(tmp_path / "data", tmp_path / "gt", engine="local", workers=1,
+                        features="snippet")                                   # on the scenes' poses.csv
     assert res["streams"]["trunk"]["accuracy"] > truth["streams"]["trunk"]["accuracy"] - 0.25 > 0.5
     assert "mean joint error (mm)" in (tmp_path / "out" / "report.md").read_text()
     mtime = (tmp_path / "out" / "tracks" / "a" / "frames.jsonl").stat().st_mtime_ns

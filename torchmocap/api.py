@@ -396,7 +396,7 @@ def learn_graph(poses: list, out: str | Path, *, labels: list | None = None, gra
 
 
 def recognize(graph: str | Path, poses: str | Path, out: str | Path, *, labels: str | Path | None = None,
-              smoothing: str = "hmm", relax: float | None = None, features: str = "snippet", label_fps: float = 120.0,
+              smoothing: str = "hmm", relax: float | None = None, features: str = "motion", label_fps: float = 120.0,
               label_start: float = 0.0) -> dict:
     """Label every frame of a pose file with the activities of a labelled graph; writes
     ``labels.csv`` (``instance,<stream>...``) into ``out`` and, given true ``labels``, per stream

@@ -376,11 +376,11 @@ def _parser() -> argparse.ArgumentParser:
     rc.add_argument("--relax", type=float,
                     help="unknown beyond RELAX x eps_sn from every training snippet, in the distance of "
                     "--features (default: 2 for snippet, 1 for motion; the thesis suggests 3)")
-    rc.add_argument("--features", choices=["snippet", "motion"], default="snippet",
-                    help="what the distance compares: 'snippet' (eq 6.5 on the raw snippets, the thesis) or "
-                    "'motion' (every joint's motion about its mean over the snippet, plus that mean posture: "
-                    "far better across subjects on exercises, worse where posture defines the activity) "
-                    "(default: %(default)s)")
+    rc.add_argument("--features", choices=["snippet", "motion"], default="motion",
+                    help="what the distance compares: 'motion' (every joint's motion about its mean over the "
+                    "snippet, plus that mean posture once: far better across subjects, whose postures differ) "
+                    "or 'snippet' (eq 6.5 on the raw snippets, the thesis's, where a posture difference counts "
+                    "in every pose) (default: %(default)s)")
     rc.add_argument("--label-fps", type=float, default=120.0, help="frame rate of frame,label files (default: %(default)s)")
     rc.add_argument("--label-start", type=float, default=0.0, help="seconds into the labelled recording (default: 0)")
 
@@ -400,7 +400,7 @@ def _parser() -> argparse.ArgumentParser:
     kt.add_argument("--scheduler", help="address of a running Dask scheduler (implies --engine dask)")
     kt.add_argument("--relax", type=float,
                     help="unknown threshold in eps_sn (default: 2 for snippet, 1 for motion features)")
-    kt.add_argument("--features", choices=["snippet", "motion"], default="snippet",
+    kt.add_argument("--features", choices=["snippet", "motion"], default="motion",
                     help="recognition distance, as for recognize (default: %(default)s)")
     kt.add_argument("--smoothing", choices=["hmm", "none"], default="hmm", help="label smoothing (default: %(default)s)")
     kt.add_argument("--track", action="store_true",

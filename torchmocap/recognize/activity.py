@@ -4,24 +4,20 @@
 training snippets.  A frame is described by the snippet of its recent motion; its label is the
 label of the nearest training snippet if that is within ``relax x eps_sn``, else ``unknown``.
 
-The distance (``features``): by default the thesis's eq 6.5 on the raw snippets
-(``"snippet"``), with relax = 2 (10 cm; the thesis suggests 3): at 3 x 5 cm every frame of an
-activity missing from training (Jog) took the label of a similar one (KneeRaise), at 2 x 5 cm
-98 % came out ``unknown`` (benchmarks/activity_eval.py).  Eq 6.5 adds a difference in posture
-(how the arms are carried during a squat) into every one of the s poses, so it is dominated by
-posture, which differs between people: across subjects it labels 49 % of the frames right.
-``"motion"`` compares every joint's positions relative to their mean over the snippet (the
-motion) and, with ``posture_weight``, that mean (:func:`motion_features`): on the CMU
-exercises nearest-snippet accuracy across subjects rises from 68 % to 88 % and the recognizer
-(relax = 1, its default for these features, 5 cm in their about 2.5 x smaller unit) reaches
-82 % across subjects and 93 % on the same subject.  It is not the default because
-
-- it discounts posture, which defines other activities: on the synthetic step/wave sequences of
-  the tests, which differ mostly in posture, it labels half of the frames wrong where eq 6.5
-  gets 79-98 % right;
-- its unknown threshold is a narrow choice: on the CMU sessions at relax 1.05 the frames of the
-  activity missing from training (Jog) took a known label, at 0.9 the other subject's accuracy
-  fell from 82 to 76 % (79 to 69 % on tracked joints).
+The distance (``features``): by default ``"motion"``, eq 6.5 over :func:`motion_features`:
+every joint's positions relative to their mean over the snippet (the motion) and, at
+``posture_weight``, that mean (the posture), with relax = 1 (5 cm in their unit).  The
+thesis's eq 6.5 on the raw snippets (``"snippet"``, relax 2 = 10 cm; the thesis suggests 3)
+adds a difference in posture (how a person carries the arms during a squat) into every one of
+the s poses, so it is dominated by posture, which differs between people.  On the CMU exercise
+sessions with the mocap6 labels (ground-truth joints, benchmarks/activity_eval.py): across
+subjects (13_29 + 13_30 -> 14_14) the motion features label 82 % of the frames right, raw
+snippets 49 %; on the same subject (13_29 -> 13_30) 93 % and 94 %, where 91 % and 98 % of the
+frames of the activity missing from training (Jog) come out ``unknown``.  The unknown
+threshold of the motion features is a narrow choice there: at relax 1.1 the Jog frames took a
+known label, at 0.9 the accuracy across subjects fell to 76 %.  Raw snippets weigh a posture
+difference (s + 1) / ``posture_weight`` times more, so they remain the option where posture
+alone tells activities apart (an arm held up against down).
 
 With ``smoothing="hmm"`` (default) the per-frame evidence feeds an HMM over the classes plus ``unknown`` whose transitions come
 from the training label sequences (how long each activity lasts, which follows which): the
@@ -93,8 +89,8 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
         unknown_share: probability of going to ``unknown`` when an activity ends.
         frame: snippet frame, ``"heading"`` (default) or the thesis's ``"pelvis"``
             (:mod:`torchmocap.motion.snippets`).
-        features: ``"snippet"`` (default, eq 6.5 on the raw snippets, the thesis's distance) or
-            ``"motion"`` (:func:`motion_features`).
+        features: ``"motion"`` (default, :func:`motion_features`) or ``"snippet"`` (eq 6.5 on
+            the raw snippets, the thesis's distance).
         posture_weight: weight of the mean posture in the ``"motion"`` features.
 
     ``fit(X, y)``: X a list of :class:`JointTrack`, y per track a ``(T,)`` label sequence or a
@@ -106,7 +102,7 @@ class ActivityRecognizer(ClassifierMixin, BaseEstimator):
 
     def __init__(self, s: int = 7, min_move: float = 0.02, eps_sn: float = 0.05, eps_tn: int = 25,
                  relax: float | None = None, k: int = 32, smoothing: str = "hmm", temperature: float = 0.02,
-                 unknown_share: float = 0.1, frame: str = "heading", features: str = "snippet",
+                 unknown_share: float = 0.1, frame: str = "heading", features: str = "motion",
                  posture_weight: float = 1.0):
         self.s = s
         self.min_move = min_move

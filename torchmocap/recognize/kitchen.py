@@ -120,7 +120,7 @@ def _run_units(fn, units: list[tuple], engine: str, workers: int, scheduler: str
 
 def run_kitchen(root: str | Path, out: str | Path, *, train: list[str] | None = None, engine: str = "local",
                 workers: int = 2, scheduler: str | None = None, relax: float | None = None,
-                features: str = "snippet", smoothing: str = "hmm", track: dict | None = None) -> dict:
+                features: str = "motion", smoothing: str = "hmm", track: dict | None = None) -> dict:
     """Evaluate recognition over the sequences under ``root``; ``train``: names of the
     training sequences (the others are tested), default leave-one-sequence-out; ``track``:
     track the video sequences first with these tracking options (module docstring).
