@@ -205,16 +205,20 @@ def test_swivel_jumps_resolve_and_refuse_bad_settings(tmp_path, space):
     assert (cfg.jump_fraction, round(cfg.jump_size, 4)) == (0.1, 1.5708)
     assert load_sampler("bihs", space).jump_pairs == load_sampler("bihs_thesis", space).jump_pairs == ()
     assert cfg.scaled(0.25).jump_pairs == cfg.jump_pairs          # informed frames jump too
-    p = tmp_path / "s.yaml"
     for jumps, msg in [("{pairs: [[UAL.rt, OAL.rt]], fraction: 1.5, size: 1}", r"jumps\.fraction.*\[0, 1\)"),
                        ("{pairs: [[OAL.rt, UAL.rt]], fraction: 0.1}", r"jumps\.size.*positive angle"),
                        ("{pairs: [OAL.rt, UAL.rt], fraction: 0.1, size: 1}", r"jumps\.pairs.*\[upper, lower\]"),
                        ("{pairs: [[OAL.rt, UAL.tr]], fraction: 0.1, size: 1}", r"jumps\.pairs.*unknown.*UAL\.tr"),
                        ("{share: 0.1}", r"jumps.*mapping with the keys")]:
-        p.write_text("partitions: {b: ['*']}\npresets:\n  x:\n    jumps: " + jumps +
-                     "\n    stages:\n      - {params: [b], layers: 2}\n")
         with pytest.raises(FormatError, match=msg):
-            load_sampler("x", space, p)
+            _one_stage_preset(tmp_path, space, "jumps: " + jumps)
+
+
+def _one_stage_preset(tmp_path, space, key: str):
+    """Preset ``x`` of a presets file with the preset key ``key`` ("name: value") and one stage."""
+    p = tmp_path / "s.yaml"
+    p.write_text("partitions: {b: ['*']}\npresets:\n  x:\n    " + key + "\n    stages:\n      - {params: [b], layers: 2}\n")
+    return load_sampler("x", space, p)
 
 
 def test_a_swivel_jump_keeps_a_straight_limb_and_its_hand(model, space):
@@ -288,18 +292,13 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert robust.name == "bihs_robust" and robust.stages == load_sampler("bihs", space).stages
     assert robust.jump_pairs == load_sampler("bihs_swivel", space).jump_pairs
     assert (robust.recover_ratio, robust.recover_window, robust.recover_std) == (1.3, 50, 2.0)
-    p = tmp_path / "s.yaml"
     for recover, msg in [("{ratio: 0.5}", r"recover\.ratio.*0 \(off\) or >= 1"),
                          ("{ratio: 1.5, window: 0}", r"recover\.window.*positive"),
                          ("{ratio: 1.5, std: -1}", r"recover\.std.*positive"),
                          ("{ratio: 1.5, attempts: 2}", r"recover.*mapping with the keys")]:
-        p.write_text("partitions: {b: ['*']}\npresets:\n  x:\n    recover: " + recover +
-                     "\n    stages:\n      - {params: [b], layers: 2}\n")
         with pytest.raises(FormatError, match=msg):
-            load_sampler("x", space, p)
-    p.write_text("partitions: {b: ['*']}\npresets:\n  x:\n    recover: {ratio: 1.3, window: 20, std: 3}"
-                 "\n    stages:\n      - {params: [b], layers: 2}\n")
-    cfg = load_sampler("x", space, p)
+            _one_stage_preset(tmp_path, space, "recover: " + recover)
+    cfg = _one_stage_preset(tmp_path, space, "recover: {ratio: 1.3, window: 20, std: 3}")
     assert (cfg.recover_ratio, cfg.recover_window, cfg.recover_std) == (1.3, 20, 3.0)
     assert "recovery" in cfg.summary()
 
