@@ -148,6 +148,31 @@ def test_scene_cli(tmp_path, capsys):
     assert "384x288" in capsys.readouterr().err
 
 
+def test_a_motion_that_leaves_the_rig_is_counted_and_can_be_centred(tmp_path, capsys):
+    """scene.json counts per camera the frames with a joint outside the image; a motion moved
+    3 m towards the first camera (1 m in front of it) leaves its image in every frame, and
+    centring its path brings it back into every view; the command warns and offers --centre."""
+    motion = builtin_scene_motion(6)
+    poses = motion.poses.clone()
+    poses[:, 1] += 3.0
+    far = Motion(poses, motion.lengths, motion.fps, "far")
+
+    def out_of_view(m, name):
+        write_scene(tmp_path / name, m, SceneOptions(**SMALL), progress=False, sheet=False)
+        return json.loads((tmp_path / name / "scene.json").read_text())["frames_out_of_view"]
+
+    assert out_of_view(motion, "here") == {"cam1": 0, "cam2": 0, "cam3": 0}
+    assert out_of_view(far, "far")["cam1"] == 6
+    back = far.centred()
+    xy = back.poses[:, :2]
+    assert torch.allclose((xy.min(0).values + xy.max(0).values) / 2, torch.zeros(2, dtype=xy.dtype), atol=1e-6)
+    assert "to centre its path" in back.source and torch.equal(back.poses[:, 2:], far.poses[:, 2:])
+    assert out_of_view(back, "back") == {"cam1": 0, "cam2": 0, "cam3": 0}
+    assert main(["scene", str(tmp_path / "cli"), "--frames", "4", "--size", "80x60", "--no-sheet", "--centre"]) == 0
+    out = capsys.readouterr().out
+    assert "to centre its path in the rig" in out and "warning" not in out
+
+
 def test_a_scene_of_two_people(tmp_path):
     """A second person (another body, placed elsewhere) is drawn into the masks and, in other
     clothes, into the colour images, with its own ground truth; person indices are checked."""

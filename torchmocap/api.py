@@ -229,13 +229,16 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
                dynamic_objects: int = 0, door: bool = False, colour: bool = False, kitchen: bool = False,
                labels: str | Path | None = None, label_fps: float = 120.0,
                second: str | Path | None = None, second_offset: tuple[float, float] = (-0.9, -0.5), seed: int = 0,
-               dof_set: str = "full", video: bool = False,
+               dof_set: str = "full", video: bool = False, centre: bool = False,
                sheet: bool = True, resume: bool = False, progress: bool = True) -> tuple[Path, int]:
     """Render a synthetic scene folder (see ``torchmocap scene --help``); returns (folder, frames).
 
     ``kitchen``: the synthetic kitchen (4 ceiling-corner cameras, the counter, the door, colour
     images); ``labels``: a label file of the source (see :func:`read_track_labels`) written as
-    the scene's TUM-kitchen ``labels.csv``."""
+    the scene's TUM-kitchen ``labels.csv``; ``centre``: move the source's motion so that its
+    path is centred in the rig (:meth:`~.sim.motion.Motion.centred`; a second person keeps its
+    offset from the first).  The scene's ``scene.json`` counts, per camera, the frames in which
+    the body leaves the image (``frames_out_of_view``)."""
     from .sim.motion import mocap_motion
     from .sim.noise import SegmentationNoise
     from .sim.objects import default_door, default_dynamic_objects, default_occluder, kitchen_counter
@@ -254,6 +257,11 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
         motion = mocap_motion(source, fps, asf=asf, start=start, duration=duration, progress=progress)
     if dof_set != "full":
         motion = motion.restricted(dof_set)
+    shift = torch.zeros(2, dtype=motion.poses.dtype)
+    if centre:
+        moved = motion.centred()
+        shift = moved.poses[0, :2] - motion.poses[0, :2]
+        motion = moved
     streams = None if labels is None else read_track_labels(labels, len(motion.poses), motion.fps,
                                                              label_fps=label_fps, start=start)
     others = ()
@@ -263,7 +271,7 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
         if dof_set != "full":
             b = b.restricted(dof_set)
         poses = b.poses[:len(motion.poses)].clone()
-        poses[:, :2] += torch.tensor(second_offset, dtype=poses.dtype)
+        poses[:, :2] += torch.tensor(second_offset, dtype=poses.dtype) + shift.to(poses.dtype)
         others = (Motion(poses, b.lengths, b.fps, f"{b.source} moved by {tuple(second_offset)} m"),)
     path = write_scene(out, motion, options, resume=resume, video=video, sheet=sheet, labels=streams,
                        others=others, progress=progress)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -171,7 +172,9 @@ def _parser() -> argparse.ArgumentParser:
                        "data needed).  Every realism control is off by default.")
     s.add_argument("out", help="scene folder to write")
     s.add_argument("--source", help="mocap file (.amc with its .asf next to it or --asf, or .bvh); "
-                   "it is resampled to --fps and retargeted to our body")
+                   "it is resampled to --fps and retargeted to our body; a first frame that is a "
+                   "reference pose, not motion (no joint can move that far in one frame: CMU's BVH "
+                   "files begin with the T-pose), is left out, and --start counts from the next")
     s.add_argument("--asf", help="ASF skeleton of an AMC source")
     s.add_argument("--start", type=float, default=0.0, help="clip start in the source, seconds (default: %(default)s)")
     s.add_argument("--duration", type=float, help="clip length in seconds (default: all of it)")
@@ -219,6 +222,10 @@ def _parser() -> argparse.ArgumentParser:
                    "set can represent the ground truth exactly, e.g. tracking (default: %(default)s = as is)")
     s.add_argument("--seed", type=int, default=0, help="random seed of every realism control (default: %(default)s)")
     s.add_argument("--video", action="store_true", help="also write one mask video per camera")
+    s.add_argument("--centre", action="store_true",
+                   help="move the source's motion on the floor so that its path is centred in the rig "
+                   "(for a motion that travels, e.g. a run-up: the rigs look at the origin, and the "
+                   "command warns when the body leaves a camera's image)")
     s.add_argument("--no-sheet", action="store_true", help="do not write contact_sheet.png")
     s.add_argument("--resume", action="store_true", help="keep the frames an interrupted run wrote")
 
@@ -502,8 +509,15 @@ def main(argv: list[str] | None = None) -> int:
                                      colour=args.colour, kitchen=args.kitchen, labels=args.labels,
                                      label_fps=args.label_fps, second=args.second_person,
                                      second_offset=_pair(args.second_offset), seed=args.seed,
-                                     dof_set=args.dof_set, video=args.video, sheet=not args.no_sheet, resume=args.resume)
-            print(f"wrote scene {path} ({n} frames)")
+                                     dof_set=args.dof_set, video=args.video, centre=args.centre,
+                                     sheet=not args.no_sheet, resume=args.resume)
+            meta = json.loads((Path(path) / "scene.json").read_text())
+            print(f"wrote scene {path} ({n} frames): {meta['source']}")
+            for cam, k in meta["frames_out_of_view"].items():
+                if k:
+                    print(f"warning: the body leaves {cam}'s image in {k} of {n} frames (a joint outside it); "
+                          "the rig does not cover this motion there" + ("" if args.centre else
+                                                                      ": --centre moves its path to the rig's centre"))
         elif args.command == "track":
             if args.people and (args.person or args.exclude):
                 raise InputError("--people tracks every listed person: give it without --person and --exclude")

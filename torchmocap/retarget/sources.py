@@ -24,6 +24,22 @@ class SourceMotion:
     correspondence: str
 
 
+#: m/s no joint of a person reaches (a baseball pitcher's hand: about 40): a first frame that
+#: far from the second is a reference pose, not motion
+REFERENCE_JUMP_SPEED = 50.0
+
+
+def reference_jump(positions: np.ndarray, fps: float) -> float:
+    """The largest joint displacement (m) from the first to the second frame of ``positions
+    (T, S, 3)`` where it is too far for a person to move in one frame (faster than
+    :data:`REFERENCE_JUMP_SPEED`), else 0.  CMU's BVH conversions begin with such a frame: the
+    T-pose of the skeleton's definition, about 1 m from the motion's first pose at the hands."""
+    if len(positions) < 2:
+        return 0.0
+    jump = float(np.linalg.norm(positions[1] - positions[0], axis=-1).max())
+    return jump if jump * fps > REFERENCE_JUMP_SPEED else 0.0
+
+
 def load_source(path: str | Path, asf: str | Path | None = None, bvh_unit: float = 0.01,
                 stride: int = 1) -> SourceMotion:
     """Read an AMC (with its ASF), a BVH or a TRC marker file (Pose2Sim's keypoints, in the

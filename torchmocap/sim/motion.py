@@ -34,6 +34,16 @@ class Motion:
         poses = space.to_full(space.clamp(space.from_full(self.poses.double())))
         return Motion(poses, self.lengths, self.fps, f"{self.source}, restricted to the {dof_set!r} d.o.f. set")
 
+    def centred(self, target: tuple[float, float] = (0.0, 0.0)) -> "Motion":
+        """The motion moved on the floor so that the box around its pelvis path is centred on
+        ``target`` (x, y in m; the synthetic rigs look at the origin)."""
+        xy = self.poses[:, :2].double()
+        shift = torch.tensor(target, dtype=torch.float64) - (xy.min(0).values + xy.max(0).values) / 2
+        poses = self.poses.clone()
+        poses[:, :2] += shift.to(poses.dtype)
+        return Motion(poses, self.lengths, self.fps, f"{self.source}, moved by ({float(shift[0]):+.2f}, "
+                      f"{float(shift[1]):+.2f}) m to centre its path in the rig")
+
 
 def builtin_motion(model: BodyModel, frames: int = 75, fps: float = 25.0) -> torch.Tensor:
     """A short built-in motion needing no data: stepping in place while raising the arms and
@@ -93,11 +103,15 @@ def mocap_motion(path: str | Path, fps: float = 25.0, *, asf: str | Path | None 
                  start: float = 0.0, duration: float | None = None, bvh_unit: float = 0.01,
                  progress: bool = True, **fit_options) -> Motion:
     """Real motion from an AMC (+ASF) or BVH file: joint positions are resampled to ``fps``,
-    cut to ``[start, start + duration)`` seconds and retargeted to our body."""
+    cut to ``[start, start + duration)`` seconds and retargeted to our body.  A first frame that
+    is a reference pose rather than motion (:func:`~..retarget.sources.reference_jump`: CMU's BVH
+    files begin with the T-pose) is left out, and ``start`` counts from the frame after it; the
+    motion's ``source`` says so."""
     from ..retarget.fit import load_correspondence, retarget
-    from ..retarget.sources import load_source
+    from ..retarget.sources import load_source, reference_jump
     src = load_source(path, asf=asf, bvh_unit=bvh_unit)
-    pos = resample_positions(src.positions, src.fps, fps)
+    jump = reference_jump(src.positions, src.fps)
+    pos = resample_positions(src.positions[1:] if jump else src.positions, src.fps, fps)
     first = int(round(start * fps))
     last = len(pos) if duration is None else min(len(pos), first + int(round(duration * fps)))
     if not 0 <= first < last:
@@ -105,6 +119,7 @@ def mocap_motion(path: str | Path, fps: float = 25.0, *, asf: str | Path | None 
                          f"{(len(pos) - 1) / fps:.1f} s of motion")
     res = retarget(pos[first:last], src.names, load_correspondence(src.correspondence),
                    progress=progress, **fit_options)
+    skipped = f", its first frame (a reference pose {jump:.2f} m from the next) left out" if jump else ""
     return Motion(res.poses, res.lengths, fps,
-                  f"{Path(path).name} ({src.fps:g} Hz) frames {first}..{last - 1} at {fps:g} Hz, "
+                  f"{Path(path).name} ({src.fps:g} Hz){skipped}, frames {first}..{last - 1} at {fps:g} Hz, "
                   f"retarget mean residual {1000 * float(res.residuals.mean()):.1f} mm")

@@ -261,8 +261,17 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
         write_mask_videos(out, cams, T, motion.fps)
     if sheet:
         contact_sheet(out / "contact_sheet.png", out, cams, joints, names, T)
-    write_scene_meta(out, {**meta, "complete": True})
+    write_scene_meta(out, {**meta, "complete": True, "frames_out_of_view": frames_out_of_view(cams, joints)})
     return out
+
+
+def frames_out_of_view(cams: list[Camera], joints: np.ndarray) -> dict[str, int]:
+    """Per camera, the number of frames in which some of the joints ``(T, J, 3)`` project
+    outside its image (or lie behind it): the rig does not see the whole body there."""
+    uv, depth = CameraRig(cams).project(torch.as_tensor(joints, dtype=torch.float64), return_depth=True)
+    sizes = torch.tensor([c.size for c in cams], dtype=torch.float64)[None, :, None]
+    out = (depth <= 0) | (uv < 0).any(-1) | (uv > sizes - 1).any(-1)
+    return {c.name: int(n) for c, n in zip(cams, out.any(-1).sum(0).tolist())}
 
 
 def write_mask_videos(root: Path, cams: list[Camera], frames: int, fps: float) -> list[Path]:
