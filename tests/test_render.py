@@ -11,7 +11,7 @@ from torchmocap.body.outer import OuterShape
 from torchmocap.cameras.camera import Camera
 from torchmocap.cameras.rigs import circle_rig, intrinsics, look_at
 from torchmocap.errors import InputError
-from torchmocap.observe.masks import ForegroundObservation, pack_rows, unpack_rows
+from torchmocap.observe.masks import ForegroundObservation, pack_rows, thick_residual, unpack_rows
 from torchmocap.render.conics import posed_ellipsoids
 from torchmocap.render.silhouette import SilhouetteRenderer
 
@@ -198,3 +198,27 @@ def test_bad_input(model, ell):
     with pytest.raises(InputError, match="do not match"):
         fast.score(model(torch.zeros(1, model.full_dim)), other.observe([np.zeros((24, 32), bool)]))
     assert isinstance(ForegroundObservation.build([(4, 3)], [np.ones((3, 4))]).n_foreground[0], np.integer)
+
+
+def test_thick_residual_ignores_outline_seams_and_finds_a_limb():
+    """A fit one pixel off along the outline leaves only thin seams (0 after the opening); an
+    arm the model lacks, or a model arm on background, leaves an arm-sized area; blocked
+    pixels do not count; the worst camera is reported."""
+    sizes = np.array([[80, 60], [80, 60]])
+    fg = np.zeros((60, 80), bool)
+    fg[10:50, 30:50] = True
+    model = np.zeros_like(fg)
+    model[11:51, 31:51] = True                                     # the torso one pixel off
+    arm = fg.copy()
+    arm[20:28, 50:75] = True                                       # an arm 8 px thick, 25 long
+    assert thick_residual(ForegroundObservation.build(sizes, [fg, fg]), np.stack([model, model]), 5) == 0
+    missed = thick_residual(ForegroundObservation.build(sizes, [fg, arm]), np.stack([model, model]), 5)
+    assert 120 < missed <= 8 * 25
+    stray = model.copy()
+    stray[30:38, 5:30] = True                                      # the model's arm on background
+    assert thick_residual(ForegroundObservation.build(sizes, [fg, fg]), np.stack([model, stray]), 5) > 120
+    hidden = np.ones_like(fg)
+    hidden[:, 52:] = False                                         # the arm behind an occluder
+    assert thick_residual(ForegroundObservation.build(sizes, [fg, arm], [hidden, hidden]),
+                          np.stack([model, model]), 5) == 0
+    assert thick_residual(ForegroundObservation.build(sizes, [fg, arm]), np.stack([model, model]), 11) == 0

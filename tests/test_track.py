@@ -298,9 +298,19 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
                          ("{ratio: 1.5, attempts: 2}", r"recover.*mapping with the keys")]:
         with pytest.raises(FormatError, match=msg):
             _one_stage_preset(tmp_path, space, "recover: " + recover)
+    for recover, msg in [("{residual: -1}", r"recover\.residual.*area in pixels"),
+                         ("{residual: 2.5}", r"recover\.residual.*area in pixels"),
+                         ("{residual: 40, width: 1}", r"recover\.width.*thickness")]:
+        with pytest.raises(FormatError, match=msg):
+            _one_stage_preset(tmp_path, space, "recover: " + recover)
     cfg = _one_stage_preset(tmp_path, space, "recover: {ratio: 1.3, window: 20, std: 3}")
     assert (cfg.recover_ratio, cfg.recover_window, cfg.recover_std) == (1.3, 20, 3.0)
+    assert (cfg.recover_residual, cfg.recover_width) == (0, 5) and cfg.recovers
     assert "recovery" in cfg.summary()
+    cfg = _one_stage_preset(tmp_path, space, "recover: {residual: 30, width: 7}")
+    assert (cfg.recover_ratio, cfg.recover_residual, cfg.recover_width) == (0, 30, 7) and cfg.recovers
+    assert "7 px thick" in cfg.summary()
+    assert not _one_stage_preset(tmp_path, space, "recover: {}").recovers
 
 
 def test_a_poorly_fitting_frame_is_searched_again_and_keeps_the_better_fit(scene, model, space):
@@ -340,6 +350,34 @@ def test_a_poorly_fitting_frame_is_searched_again_and_keeps_the_better_fit(scene
         rec._recent.extend([err / factor] * 10)
         flags = rec._recover(obs, int(obs.n_foreground.sum()), FrameScore(rec, obs), torch.Generator().manual_seed(0))
         assert ("retried" in flags) == retried, factor
+
+
+def test_a_frame_that_leaves_a_limb_sized_mismatch_is_searched_again(scene, model, space):
+    """``recover.residual``: a frame whose estimate leaves more than that many pixels of
+    mismatch ``width`` px thick in some camera is searched again even where its relative error
+    is ordinary (no ratio test here), from the first frame on; thin seams along the outline do
+    not trigger it.  A blob of foreground the body does not cover (a lost arm's size) does."""
+    from dataclasses import replace
+    sc = read_scene(scene)
+    base = load_sampler("bihs_fast", space).scaled(0.3)
+    x0 = space.from_full(sc.poses[:1])[0]
+
+    def run(residual, blob):
+        tr = Tracker(sc.cameras, model, space, replace(base, recover_residual=residual, recover_width=5),
+                     sc.fps, sc.poses[0], seed=0)
+        tr.start(x0)
+        out = []
+        for t in range(3):
+            fg = [m.copy() for m in sc.foreground(t)]
+            if blob:
+                fg[1][5:17, 5:25] = True                    # 240 px, 12 px thick, far from the body
+            out.append(tr.track(t, fg))
+        return out
+
+    for residual, blob, retried in [(200, True, True), (1, False, False), (300, True, False)]:
+        rows = run(residual, blob)
+        assert all(("retried" in r.flags) == retried for r in rows), (residual, blob)
+        assert all(r.evaluations == (2 if retried else 1) * base.evaluations for r in rows)
 
 
 def test_subject_is_located_from_the_masks(scene):

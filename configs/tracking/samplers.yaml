@@ -33,7 +33,13 @@
 #     an uninformed frame's estimate has a relative shape error e_s / COUNT(I_F) above r (>= 1;
 #     0 = off) times the median of the last w frames, the whole strategy runs once more on the
 #     frame from the set it ended with, every diffusion std times f (default 50 frames, 2), and
-#     the better fitting estimate stays (stats.csv flags: retried, recovered)
+#     the better fitting estimate stays (stats.csv flags: retried, recovered); `residual: A`
+#     (pixels, 0 = off) searches a frame again also where its estimate leaves more than A pixels
+#     of mismatch at least `width` px thick (default 5) in some camera - foreground it leaves
+#     uncovered, or model outside the foreground, opened by a width px disc: the outline's thin
+#     seams of a good fit vanish, a lost limb stays (in pixels of the cameras' images); no preset
+#     uses it: it finds the failing frames better than the ratio, but the second search does not
+#     mend them more often (residual 40, width 5 on bihs_robust: see the README)
 
 # Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
 # couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.

@@ -85,3 +85,21 @@ def resize_masks(masks, sizes) -> list[np.ndarray]:
     half of the area it covers is (area averaging, as for scoring at a lower resolution)."""
     return [cv2.resize(np.asarray(m, np.float32), (int(w), int(h)), interpolation=cv2.INTER_AREA) >= 0.5
             for m, (w, h) in zip(masks, sizes)]
+
+
+def thick_residual(obs: ForegroundObservation, model: np.ndarray, width: int) -> int:
+    """The largest area (pixels, over cameras) of the mismatch between a pose's projection
+    ``model (C, H_max, W_max)`` bool (:meth:`~torchmocap.render.silhouette.SilhouetteRenderer.render`)
+    and the foreground that is at least ``width`` px thick: foreground the model leaves
+    uncovered, or model outside the foreground, where not blocked, each opened by a ``width``
+    px disc.  A good fit leaves thin seams along the outline, which the opening removes; a lost
+    limb leaves a limb-wide region (its true place uncovered, or the model's limb on background)."""
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (int(width), int(width)))
+    worst = 0
+    for c, (w, h) in enumerate(obs.sizes):
+        fg = obs.foreground[c]
+        md = model[c, :h, :w]
+        use = np.ones_like(fg) if obs.blocking is None else obs.blocking[c]
+        for r in (fg & ~md & use, md & ~fg & use):
+            worst = max(worst, int(cv2.morphologyEx(r.astype(np.uint8), cv2.MORPH_OPEN, disc).sum()))
+    return worst

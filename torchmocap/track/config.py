@@ -78,6 +78,16 @@ class SamplerConfig:
     recover_ratio: float = 0.0
     recover_window: int = 50
     recover_std: float = 2.0
+    #: a second trigger of the same search (``recover.residual``): an uninformed frame whose
+    #: estimate leaves a mismatch at least ``recover_width`` px thick of more than
+    #: ``recover_residual`` pixels in some camera (0: never; :func:`~..observe.masks.thick_residual`)
+    recover_residual: int = 0
+    recover_width: int = 5
+
+    @property
+    def recovers(self) -> bool:
+        """Whether some poorly fitting frames are searched again (preset key ``recover``)."""
+        return self.recover_ratio > 0 or self.recover_residual > 0
 
     @property
     def evaluations(self) -> int:
@@ -107,9 +117,14 @@ class SamplerConfig:
         if self.jump_pairs and self.jump_fraction > 0:
             lines.append(f"  swivel jumps: {100 * self.jump_fraction:g} % of the first layer's particles, "
                          f"+-{self.jump_size:g} rad, over {len(self.jump_pairs)} limbs")
-        if self.recover_ratio > 0:
-            lines.append(f"  recovery: frames fitting {self.recover_ratio:g}x worse than the median of the last "
-                         f"{self.recover_window} are searched again at {self.recover_std:g}x the diffusion std")
+        if self.recovers:
+            why = []
+            if self.recover_ratio > 0:
+                why.append(f"fitting {self.recover_ratio:g}x worse than the median of the last {self.recover_window}")
+            if self.recover_residual > 0:
+                why.append(f"leaving over {self.recover_residual} px of mismatch {self.recover_width} px thick")
+            lines.append(f"  recovery: frames {' or '.join(why)} are searched again at {self.recover_std:g}x the "
+                         f"diffusion std")
         for s in self.stages:
             if isinstance(s, AnnealStage):
                 lines.append(f"  {s.label}: {len(s.params)} d.o.f., {s.layers} layers x {s.particles}")
@@ -251,8 +266,9 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
     if not isinstance(size, (int, float)) or size < 0 or (fraction > 0 and size == 0):
         fail(f"the jump must be a positive angle in rad, got {size!r}", "jumps.size")
     recover = p.get("recover", {})
-    if not isinstance(recover, dict) or set(recover) - {"ratio", "window", "std"}:
-        fail("recover must be a mapping with the keys ratio, window and std", "recover")
+    keys = ("ratio", "window", "std", "residual", "width")
+    if not isinstance(recover, dict) or set(recover) - set(keys):
+        fail(f"recover must be a mapping with the keys {', '.join(keys)}", "recover")
     ratio, window, rstd = recover.get("ratio", 0.0), recover.get("window", 50), recover.get("std", 2.0)
     if not isinstance(ratio, (int, float)) or isinstance(ratio, bool) or not (ratio == 0 or ratio >= 1):
         fail(f"recover.ratio must be 0 (off) or >= 1, got {ratio!r}", "recover.ratio")
@@ -260,13 +276,19 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
         fail(f"recover.window must be a positive number of frames, got {window!r}", "recover.window")
     if not isinstance(rstd, (int, float)) or isinstance(rstd, bool) or not rstd > 0:
         fail(f"recover.std must be a positive factor, got {rstd!r}", "recover.std")
+    residual, width = recover.get("residual", 0), recover.get("width", 5)
+    if not isinstance(residual, int) or isinstance(residual, bool) or residual < 0:
+        fail(f"recover.residual must be an area in pixels (0: off), got {residual!r}", "recover.residual")
+    if not isinstance(width, int) or isinstance(width, bool) or width < 2:
+        fail(f"recover.width must be a thickness in pixels (>= 2), got {width!r}", "recover.width")
     cfg = SamplerConfig(name, str(p.get("description", "")).strip(), tuple(stages),
                         diffusion=str(p.get("diffusion", "constant")),
                         final_std_ratio=float(p.get("final_std_ratio", 0.1)), beta=float(p.get("beta", 8.0)),
                         adaptive=bool(p.get("adaptive", False)), estimate=str(p.get("estimate", "best")),
                         elitist=bool(p.get("elitist", True)), jump_pairs=jump_pairs,
                         jump_fraction=float(fraction), jump_size=float(size), recover_ratio=float(ratio),
-                        recover_window=int(window), recover_std=float(rstd))
+                        recover_window=int(window), recover_std=float(rstd), recover_residual=int(residual),
+                        recover_width=int(width))
     if cfg.diffusion not in DIFFUSION:
         fail(f"diffusion must be one of {DIFFUSION}, got {cfg.diffusion!r}", "diffusion")
     if cfg.estimate not in ESTIMATES:

@@ -21,7 +21,7 @@ from ..body.outer import OuterShape
 from ..body.pose import PoseSpace
 from ..cameras.camera import Camera
 from ..errors import InputError
-from ..observe.masks import resize_masks
+from ..observe.masks import resize_masks, thick_residual
 from ..render.silhouette import SilhouetteRenderer
 from .config import SamplerConfig
 from .particles import ParticleSet
@@ -148,7 +148,7 @@ class Tracker:
         #: the second search of a poorly fitting frame (preset key ``recover``), and the relative
         #: shape errors of the last frames that it compares with
         self.retry = (Sampler(sampler.scaled(1.0, sampler.recover_std), space, parents, sigma)
-                      if sampler.recover_ratio > 0 else None)
+                      if sampler.recovers else None)
         self._recent: deque[float] = deque(maxlen=sampler.recover_window)
         self._previous_fg = None
         #: the image scale at which each mode's sampler scores (see the class docstring)
@@ -271,14 +271,22 @@ class Tracker:
     def _recover(self, obs, n_fg: int, score, gen) -> list[str]:
         """The preset's ``recover`` (uninformed frames): where the estimate fits ``recover_ratio``
         times worse (e_s relative to COUNT(I_F)) than the median of the last frames (of any mode),
-        search the frame again from the set the sampler ended with, at ``recover_std`` times the
-        diffusion, and keep the better fitting of the two sets.  Returns the frame's flags.  The
-        test costs one full-resolution evaluation, the second search the evaluations of a frame."""
+        or leaves more than ``recover_residual`` pixels of mismatch ``recover_width`` px thick in
+        some camera (:func:`~..observe.masks.thick_residual`), search the frame again from the set
+        the sampler ended with, at ``recover_std`` times the diffusion, and keep the better fitting
+        of the two sets.  Returns the frame's flags.
+        The tests cost one full-resolution evaluation and one render, the second search the
+        evaluations of a frame."""
         cfg = self.sampler.config
-        if self.retry is None or len(self._recent) < min(RECOVER_MIN_HISTORY, cfg.recover_window):
+        if self.retry is None:
             return []
         err = float(self.score(self.last[None], obs)[0])
-        if err <= cfg.recover_ratio * float(np.median(self._recent)) * n_fg:
+        poor = (cfg.recover_ratio > 0 and len(self._recent) >= min(RECOVER_MIN_HISTORY, cfg.recover_window)
+                and err > cfg.recover_ratio * float(np.median(self._recent)) * n_fg)
+        if not poor and cfg.recover_residual > 0:
+            mask = self.renderer.render(self.fk(self.last[None]))[0].numpy()
+            poor = thick_residual(obs, mask, cfg.recover_width) > cfg.recover_residual
+        if not poor:
             return []
         again = self.retry.step(self.particles, score, gen)
         x = self.retry.estimate(again)
