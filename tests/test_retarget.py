@@ -63,23 +63,25 @@ def test_retarget_errors():
 
 
 def test_a_leading_reference_pose_is_found_and_left_out_of_scene_motion():
-    """CMU's BVH files begin with the T-pose, about 1 m from the motion's first pose at the
-    hands: no joint moves that fast (> 50 m/s), so the frame is a reference pose; motion itself
-    (an AMC session, the BVH from its second frame, a fast but possible step) is not."""
-    from torchmocap.retarget.sources import reference_jump
+    """CMU's BVH files begin with the T-pose, 0.6-0.8 m from the motion's first pose at the
+    hands (no joint moves that fast: > 50 m/s), then blend into the motion over 3 frames faster
+    than 16 m/s: all 4 are left out.  Motion itself (an AMC session, a fast but possible step,
+    a fast start without a reference pose) is not."""
+    from torchmocap.retarget.sources import leading_reference_frames
     from torchmocap.sim.motion import mocap_motion
     rng = np.random.default_rng(0)
     walk = np.cumsum(rng.normal(0, 0.004, (40, 12, 3)), 0)          # about 1 m/s at 120 Hz
-    assert reference_jump(walk, 120.0) == 0
+    assert leading_reference_frames(walk, 120.0) == (0, 0.0)
     jumped = walk.copy()
-    jumped[0, 3] += (0.0, 0.0, 0.5)                                   # one joint 0.5 m away: 60 m/s
-    assert reference_jump(jumped, 120.0) == pytest.approx(np.linalg.norm(jumped[1, 3] - jumped[0, 3]))
-    assert reference_jump(jumped, 25.0) == 0                          # 0.5 m in 40 ms: a fast hand
+    jumped[:3, 3] += np.array([0.9, 0.4, 0.2])[:, None] * (0, 0, 1)   # steps 0.5, 0.2 m, then 0.2 + walk
+    k, jump = leading_reference_frames(jumped, 120.0)
+    assert k == 3 and jump == pytest.approx(np.linalg.norm(jumped[1] - jumped[0], axis=-1).max())
+    assert leading_reference_frames(jumped, 25.0) == (0, 0.0)        # 0.5 m in 40 ms: a fast hand
+    assert leading_reference_frames(jumped[1:], 120.0) == (0, 0.0)   # fast from the start: motion
     bvh = load_source(data_file("cmu", "10_01.bvh"))
-    assert reference_jump(bvh.positions, bvh.fps) > 0.5
-    assert reference_jump(bvh.positions[1:], bvh.fps) == 0
+    assert leading_reference_frames(bvh.positions, bvh.fps)[0] == 4
     amc = load_source(data_file("cmu", "13_29.amc"), stride=4)
-    assert reference_jump(amc.positions, amc.fps) == 0
+    assert leading_reference_frames(amc.positions, amc.fps) == (0, 0.0)
     m = mocap_motion(data_file("cmu", "10_01.bvh"), 25.0, duration=0.2, progress=False, shape_iters=150,
                      pose_iters=100)
-    assert "reference pose" in m.source and len(m.poses) == 5
+    assert "first 4 frames (a reference pose" in m.source and len(m.poses) == 5

@@ -174,7 +174,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--source", help="mocap file (.amc with its .asf next to it or --asf, or .bvh); "
                    "it is resampled to --fps and retargeted to our body; a first frame that is a "
                    "reference pose, not motion (no joint can move that far in one frame: CMU's BVH "
-                   "files begin with the T-pose), is left out, and --start counts from the next")
+                   "files begin with the T-pose), and the blend from it into the motion are left "
+                   "out, and --start counts from the first frame of motion")
     s.add_argument("--asf", help="ASF skeleton of an AMC source")
     s.add_argument("--start", type=float, default=0.0, help="clip start in the source, seconds (default: %(default)s)")
     s.add_argument("--duration", type=float, help="clip length in seconds (default: all of it)")

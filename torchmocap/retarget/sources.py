@@ -27,17 +27,27 @@ class SourceMotion:
 #: m/s no joint of a person reaches (a baseball pitcher's hand: about 40): a first frame that
 #: far from the second is a reference pose, not motion
 REFERENCE_JUMP_SPEED = 50.0
+#: after a reference pose, the frames that blend from it into the motion move a joint faster
+#: than this (m/s; the CMU kicks' fastest foot moves at up to 15.5 m/s after the blend)
+BLEND_SPEED = 16.0
 
 
-def reference_jump(positions: np.ndarray, fps: float) -> float:
-    """The largest joint displacement (m) from the first to the second frame of ``positions
-    (T, S, 3)`` where it is too far for a person to move in one frame (faster than
-    :data:`REFERENCE_JUMP_SPEED`), else 0.  CMU's BVH conversions begin with such a frame: the
-    T-pose of the skeleton's definition, about 1 m from the motion's first pose at the hands."""
-    if len(positions) < 2:
-        return 0.0
-    jump = float(np.linalg.norm(positions[1] - positions[0], axis=-1).max())
-    return jump if jump * fps > REFERENCE_JUMP_SPEED else 0.0
+def leading_reference_frames(positions: np.ndarray, fps: float) -> tuple[int, float]:
+    """``(k, jump)``: the first k frames of ``positions (T, S, 3)`` (m) are not motion, and
+    ``jump`` (m) is the largest joint displacement from the first frame to the second.  k = 0
+    unless the first frame is a reference pose (some joint would have to move faster than
+    :data:`REFERENCE_JUMP_SPEED` to reach the second frame); then k counts it and the frames
+    after it that still move a joint faster than :data:`BLEND_SPEED`, the blend into the motion.
+    CMU's BVH files begin so: the T-pose of the skeleton's definition, 0.6-0.8 m from the
+    motion at the hands, then about 3 frames of blend at 120 Hz."""
+    steps = np.linalg.norm(np.diff(positions, axis=0), axis=-1).reshape(len(positions) - 1, -1).max(-1) \
+        if len(positions) > 1 else np.zeros(0)
+    if not len(steps) or steps[0] * fps <= REFERENCE_JUMP_SPEED:
+        return 0, 0.0
+    k = 1
+    while k < len(steps) and steps[k] * fps > BLEND_SPEED:
+        k += 1
+    return k, float(steps[0])
 
 
 def load_source(path: str | Path, asf: str | Path | None = None, bvh_unit: float = 0.01,

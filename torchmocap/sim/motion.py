@@ -104,14 +104,15 @@ def mocap_motion(path: str | Path, fps: float = 25.0, *, asf: str | Path | None 
                  progress: bool = True, **fit_options) -> Motion:
     """Real motion from an AMC (+ASF) or BVH file: joint positions are resampled to ``fps``,
     cut to ``[start, start + duration)`` seconds and retargeted to our body.  A first frame that
-    is a reference pose rather than motion (:func:`~..retarget.sources.reference_jump`: CMU's BVH
-    files begin with the T-pose) is left out, and ``start`` counts from the frame after it; the
-    motion's ``source`` says so."""
+    is a reference pose rather than motion, and the blend from it into the motion
+    (:func:`~..retarget.sources.leading_reference_frames`: CMU's BVH files begin with the
+    T-pose), are left out, and ``start`` counts from the first frame of motion; the motion's
+    ``source`` says so."""
     from ..retarget.fit import load_correspondence, retarget
-    from ..retarget.sources import load_source, reference_jump
+    from ..retarget.sources import leading_reference_frames, load_source
     src = load_source(path, asf=asf, bvh_unit=bvh_unit)
-    jump = reference_jump(src.positions, src.fps)
-    pos = resample_positions(src.positions[1:] if jump else src.positions, src.fps, fps)
+    skip, jump = leading_reference_frames(src.positions, src.fps)
+    pos = resample_positions(src.positions[skip:], src.fps, fps)
     first = int(round(start * fps))
     last = len(pos) if duration is None else min(len(pos), first + int(round(duration * fps)))
     if not 0 <= first < last:
@@ -119,7 +120,8 @@ def mocap_motion(path: str | Path, fps: float = 25.0, *, asf: str | Path | None 
                          f"{(len(pos) - 1) / fps:.1f} s of motion")
     res = retarget(pos[first:last], src.names, load_correspondence(src.correspondence),
                    progress=progress, **fit_options)
-    skipped = f", its first frame (a reference pose {jump:.2f} m from the next) left out" if jump else ""
+    skipped = (f", its first {skip} frames (a reference pose {jump:.2f} m from the next, and the blend into the "
+               f"motion) left out" if skip else "")
     return Motion(res.poses, res.lengths, fps,
                   f"{Path(path).name} ({src.fps:g} Hz){skipped}, frames {first}..{last - 1} at {fps:g} Hz, "
                   f"retarget mean residual {1000 * float(res.residuals.mean()):.1f} mm")
