@@ -17,13 +17,17 @@ ground truth of the first frame, seed 0):
             benchmarks/activity_eval.py) with --seeds, started from the ground truth of
             frame 0: the issue's robustness target per sequence and seed; each run also
             evaluated after the temporal smoothing of `track --smooth W` for --smooth-windows
+  heldout   the same on the CMU BVH trials 10_01, 10_03 and 11_01 (76-167 frames: soccer kicks,
+            fast swings of arms and legs; their first frame, a T-pose, left out and their run-up
+            centred in the rig, `scene --centre`): motions unlike the exercise sessions that
+            tuned the presets (seed 0 of these was in view when `recover.residual` was chosen)
 
 Writes benchmarks/results/tracking/<experiment>/{summary.md, summary.json, errors.png} and
 every run's result folder.  Scenes are cached under benchmarks/results/tracking/scenes.
 
 Result folders are reused (an interrupted experiment continues); delete them to re-measure.
 
-Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism clips sessions]
+Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism clips sessions heldout]
            [--source ../shared/data/cmu/13_29.amc] [--start 20] [--duration 10]
            [--seeds 0 1 2] [--smooth-windows 3 5] [--presets bihs ...]
 """
@@ -43,11 +47,13 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).resolve().parent / "results" / "tracking"
 SAMPLERS = ["sir", "apf", "apf_csd", "ps", "ihs", "bihs_thesis", "bihs"]
 #: (CMU session, start s) of the 10 s clips of the `clips` experiment
+#: the CMU BVH trials of the ``heldout`` experiment
+HELDOUT = ("10_01", "10_03", "11_01")
 CLIPS = [("13_29", 2), ("13_29", 12), ("13_29", 20), ("13_30", 0), ("13_30", 8), ("14_14", 5),
          ("14_14", 20), ("14_14", 28)]
 
 
-def scene(name: str, source: Path, start: float, duration: float, **kw) -> Path:
+def scene(name: str, source: Path, start: float, duration: float | None, **kw) -> Path:
     path = OUT / "scenes" / name
     if not complete(path):
         api.make_scene(path, source=source, start=start, duration=duration, fps=25.0, dof_set="tracking",
@@ -77,38 +83,57 @@ def smoothed(out: Path, joints, windows: list[int]) -> dict:
 def sessions(args) -> None:
     """The ``sessions`` experiment: every preset x session x seed, raw and smoothed."""
     from activity_eval import scene as session_scene
+    runs(args, "sessions", {session: session_scene(session) for session in ("13_29", "13_30", "14_14")},
+         "whole CMU sessions")
 
+
+def heldout(args) -> None:
+    """The ``heldout`` experiment: the three CMU BVH trials of ../shared/data/cmu (kicks, with a
+    run-up: their paths are centred in the rig), whole, as the sessions experiment."""
+    data = args.source.parent
+    scenes = {stem: scene(f"{stem}_whole_centred_3cam", data / f"{stem}.bvh", 0.0, None, cameras=3, centre=True)
+              for stem in HELDOUT}
+    runs(args, "heldout", scenes, "the CMU BVH trials (centred)")
+
+
+def runs(args, name: str, scenes: dict[str, Path], title: str) -> None:
+    """Every preset x scene x seed from the ground truth of frame 0, raw and smoothed; writes
+    ``OUT/<name>/summary.md`` (the robustness target per run)."""
     from torchmocap.io.scene import read_scene
     rows = []
     for preset in args.presets:
-        for session in ("13_29", "13_30", "14_14"):
-            sc = session_scene(session)
+        for session, sc in scenes.items():
             joints = read_scene(sc).joints
             for seed in args.seeds:
-                out = OUT / "sessions" / f"{preset}_{session}_seed{seed}"
+                out = OUT / name / f"{preset}_{session}_seed{seed}"
                 s = api.track_dataset(sc, out, preset=preset, seed=seed, resume=True)
                 rows.append({"preset": preset, "session": session, "seed": seed, "frames": s.frames,
-                             "seconds_per_frame": s.seconds_per_frame, **s.errors,
+                             "seconds_per_frame": s.seconds_per_frame, "retried": s.retried,
+                             "evaluations_per_frame": s.evaluations_per_frame, **s.errors,
                              **smoothed(out, joints, args.smooth_windows)})
     head = " | ".join(f"--smooth {w}: mean / <= 100 mm" for w in args.smooth_windows)
-    lines = [f"# {', '.join(args.presets)} on whole CMU sessions, 3 cameras, noise-free, from the ground truth "
+    lines = [f"# {', '.join(args.presets)} on {title}, 3 cameras, noise-free, from the ground truth "
              "of frame 0", ""]
     for preset in args.presets:
         sel = [r for r in rows if r["preset"] == preset]
         counts = [f"{sum(r['frac_max_le_100'] >= 0.99 for r in sel)}/{len(sel)} raw"] + \
                  [f"{sum(r[f'smooth{w}']['frac_max_le_100'] >= 0.99 for r in sel)}/{len(sel)} with --smooth {w}"
                   for w in args.smooth_windows]
-        lines.append(f"- {preset}: runs with >= 99 % of frames within 100 mm: {', '.join(counts)}; mean error "
+        frames = sum(r["frames"] for r in sel)
+        within = sum(r["frac_max_le_100"] * r["frames"] for r in sel) / frames
+        lines.append(f"- {preset}: runs with >= 99 % of frames within 100 mm: {', '.join(counts)}; "
+                     f"{100 * within:.2f} % of all {frames} frames; mean error "
                      f"{np.mean([r['mean'] for r in sel]):.1f} mm raw")
-    lines += ["", f"| preset | session | seed | frames | s/frame | mean (mm) | frames max <= 100 mm | "
-              f"longest run > 100 mm | {head} |", "|---|---|---|---|---|---|---|---|" +
-              "---|" * len(args.smooth_windows)]
+    lines += ["", f"| preset | session | seed | frames | s/frame | evaluations/frame | frames searched again | "
+              f"mean (mm) | frames max <= 100 mm | longest run > 100 mm | {head} |",
+              "|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(args.smooth_windows)]
     for r in rows:
         sm = " | ".join(f"{r[f'smooth{w}']['mean']:.1f} / {100 * r[f'smooth{w}']['frac_max_le_100']:.2f} %"
                         for w in args.smooth_windows)
         lines.append(f"| {r['preset']} | {r['session']} | {r['seed']} | {r['frames']} | {r['seconds_per_frame']:.3f} | "
+                     f"{r['evaluations_per_frame']:,.0f} | {r['retried']} | "
                      f"{r['mean']:.1f} | {100 * r['frac_max_le_100']:.2f} % | {r['longest_run_over_100']} | {sm} |")
-    write_summary(OUT / "sessions", lines, rows)
+    write_summary(OUT / name, lines, rows)
 
 
 def report(name: str, rows: list[dict], label_key: str, title: str, fps: float) -> None:
@@ -130,15 +155,15 @@ def report(name: str, rows: list[dict], label_key: str, title: str, fps: float) 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--experiments", nargs="+", default=["samplers", "cameras", "realism"],
-                    choices=["samplers", "cameras", "realism", "clips", "sessions"])
+                    choices=["samplers", "cameras", "realism", "clips", "sessions", "heldout"])
     ap.add_argument("--source", type=Path, default=ROOT.parent / "shared" / "data" / "cmu" / "13_29.amc")
     ap.add_argument("--start", type=float, default=20.0, help="clip start (s)")
     ap.add_argument("--duration", type=float, default=10.0, help="clip length (s)")
     ap.add_argument("--presets", nargs="+", help=f"samplers to compare (default: {' '.join(SAMPLERS)}; "
-                    "bihs for sessions)")
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds of the sessions experiment")
+                    "bihs for sessions and heldout)")
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds of the sessions and heldout experiments")
     ap.add_argument("--smooth-windows", nargs="+", type=int, default=[3, 5],
-                    help="smoothing windows the sessions experiment also evaluates (track --smooth W)")
+                    help="smoothing windows the sessions and heldout experiments also evaluate (track --smooth W)")
     args = ap.parse_args()
     if not args.source.exists():
         sys.exit(f"{args.source} not found: this experiment needs the CMU data of ../shared/data/cmu")
@@ -169,9 +194,12 @@ def main() -> None:
         ok = sum(r["frac_max_le_100"] * r["frames"] for r in rows)
         report("clips", rows, "clip", f"BIHS on {len(rows)} CMU clips, 3 cameras, noise-free: "
                f"{100 * ok / n:.1f} % of all {n} frames with max <= 100 mm", fps)
-    if "sessions" in args.experiments:
+    if "sessions" in args.experiments or "heldout" in args.experiments:
         args.presets = args.presets or ["bihs"]
+    if "sessions" in args.experiments:
         sessions(args)
+    if "heldout" in args.experiments:
+        heldout(args)
 
 
 if __name__ == "__main__":

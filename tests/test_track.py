@@ -292,6 +292,7 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert robust.name == "bihs_robust" and robust.stages == load_sampler("bihs", space).stages
     assert robust.jump_pairs == load_sampler("bihs_swivel", space).jump_pairs
     assert (robust.recover_ratio, robust.recover_window, robust.recover_std) == (1.3, 50, 2.0)
+    assert (robust.recover_residual, robust.recover_width) == (40, 5)
     for recover, msg in [("{ratio: 0.5}", r"recover\.ratio.*0 \(off\) or >= 1"),
                          ("{ratio: 1.5, window: 0}", r"recover\.window.*positive"),
                          ("{ratio: 1.5, std: -1}", r"recover\.std.*positive"),

@@ -37,9 +37,7 @@
 #     (pixels, 0 = off) searches a frame again also where its estimate leaves more than A pixels
 #     of mismatch at least `width` px thick (default 5) in some camera - foreground it leaves
 #     uncovered, or model outside the foreground, opened by a width px disc: the outline's thin
-#     seams of a good fit vanish, a lost limb stays (in pixels of the cameras' images); no preset
-#     uses it: it finds the failing frames better than the ratio, but the second search does not
-#     mend them more often (residual 40, width 5 on bihs_robust: see the README)
+#     seams of a good fit vanish, a lost limb stays (in pixels of the cameras' images)
 
 # Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
 # couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.
@@ -149,12 +147,14 @@ presets:
   bihs_robust:
     description: the default of `torchmocap track` - bihs with the swivel jumps of bihs_swivel and
       a second search of poorly fitting uninformed frames (a relative shape error above 1.3 x the
-      median of the last 50 frames; at 2 x the diffusion std); on the whole CMU sessions 7 of 9
-      runs within the robustness target against 4 of 9 for bihs (see the README)
+      median of the last 50 frames, or a mismatch at least 5 px thick of more than 40 px in some
+      camera; at 2 x the diffusion std); on the whole CMU sessions 6 of 9 runs within the
+      robustness target against 4 of 9 for bihs, on the CMU kicks 83.7 % of the frames against
+      81.4 % (see the README)
     estimate: mean
     jumps: {pairs: [[OAL.rt, UAL.rt], [OAR.rt, UAR.rt], [OSL.rt, USL.rt], [OSR.rt, USR.rt]],
             fraction: 0.1, size: 1.5708}
-    recover: {ratio: 1.3, window: 50, std: 2.0}
+    recover: {ratio: 1.3, window: 50, std: 2.0, residual: 40, width: 5}
     stages:
       - *first
       - *legs
