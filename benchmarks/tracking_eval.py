@@ -20,7 +20,7 @@ ground truth of the first frame, seed 0):
   heldout   the same on the CMU BVH trials 10_01, 10_03 and 11_01 (76-167 frames: soccer kicks,
             fast swings of arms and legs; their first frame, a T-pose, left out and their run-up
             centred in the rig, `scene --centre`): motions unlike the exercise sessions that
-            tuned the presets (seed 0 of these was in view when `recover.residual` was chosen)
+            tuned the presets (though they were in view when bihs_robust took `recover.residual`)
 
 Writes benchmarks/results/tracking/<experiment>/{summary.md, summary.json, errors.png} and
 every run's result folder.  Scenes are cached under benchmarks/results/tracking/scenes.
