@@ -17,9 +17,9 @@ ground truth of the first frame, seed 0):
             benchmarks/activity_eval.py) with --seeds, started from the ground truth of
             frame 0: the issue's robustness target per sequence and seed; each run also
             evaluated after the temporal smoothing of `track --smooth W` for --smooth-windows
-  heldout   the same on the CMU BVH trials 10_01, 10_03 and 11_01 (76-167 frames: soccer kicks,
-            fast swings of arms and legs; their first frame, a T-pose, left out and their run-up
-            centred in the rig, `scene --centre`): motions unlike the exercise sessions that
+  heldout   the same on the CMU BVH trials 10_01, 10_03 and 11_01 (75-167 frames: soccer kicks,
+            fast swings of arms and legs; their T-pose and its blend into the motion left out and
+            their run-up centred in the rig, `scene --centre`): motions unlike the exercise sessions that
             tuned the presets (though they were in view when bihs_robust took `recover.residual`)
 
 Writes benchmarks/results/tracking/<experiment>/{summary.md, summary.json, errors.png} and
@@ -46,9 +46,9 @@ from torchmocap.evaluate.plots import plot_errors
 ROOT = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).resolve().parent / "results" / "tracking"
 SAMPLERS = ["sir", "apf", "apf_csd", "ps", "ihs", "bihs_thesis", "bihs"]
-#: (CMU session, start s) of the 10 s clips of the `clips` experiment
 #: the CMU BVH trials of the ``heldout`` experiment
 HELDOUT = ("10_01", "10_03", "11_01")
+#: (CMU session, start s) of the 10 s clips of the `clips` experiment
 CLIPS = [("13_29", 2), ("13_29", 12), ("13_29", 20), ("13_30", 0), ("13_30", 8), ("14_14", 5),
          ("14_14", 20), ("14_14", 28)]
 

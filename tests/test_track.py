@@ -345,12 +345,15 @@ def test_a_poorly_fitting_frame_is_searched_again_and_keeps_the_better_fit(scene
         plain.particles, plain.last = rec.particles, rec.last          # go on from the same set
     from torchmocap.track.tracker import FrameScore
     obs = rec.renderer.observe(sc.foreground(8))
-    err = float(rec.score(rec.last[None], obs)[0]) / int(obs.n_foreground.sum())
+    e_s = int(rec.score(rec.last[None], obs)[0])
+    err = e_s / int(obs.n_foreground.sum())
     for factor, retried in [(1.4, False), (1.6, True)]:
         rec._recent.clear()
         rec._recent.extend([err / factor] * 10)
-        flags = rec._recover(obs, int(obs.n_foreground.sum()), FrameScore(rec, obs), torch.Generator().manual_seed(0))
+        flags, kept = rec._recover(obs, int(obs.n_foreground.sum()), e_s, FrameScore(rec, obs),
+                                   torch.Generator().manual_seed(0))
         assert ("retried" in flags) == retried, factor
+        assert kept == int(rec.score(rec.last[None], obs)[0]) and (kept < e_s) == ("recovered" in flags)
 
 
 def test_a_frame_that_leaves_a_limb_sized_mismatch_is_searched_again(scene, model, space):

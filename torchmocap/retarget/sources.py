@@ -40,9 +40,10 @@ def leading_reference_frames(positions: np.ndarray, fps: float) -> tuple[int, fl
     after it that still move a joint faster than :data:`BLEND_SPEED`, the blend into the motion.
     CMU's BVH files begin so: the T-pose of the skeleton's definition, 0.6-0.8 m from the
     motion at the hands, then about 3 frames of blend at 120 Hz."""
-    steps = np.linalg.norm(np.diff(positions, axis=0), axis=-1).reshape(len(positions) - 1, -1).max(-1) \
-        if len(positions) > 1 else np.zeros(0)
-    if not len(steps) or steps[0] * fps <= REFERENCE_JUMP_SPEED:
+    if len(positions) < 2:
+        return 0, 0.0
+    steps = np.linalg.norm(np.diff(positions, axis=0), axis=-1).max(-1)      # (T - 1,) m per frame
+    if steps[0] * fps <= REFERENCE_JUMP_SPEED:
         return 0, 0.0
     k = 1
     while k < len(steps) and steps[k] * fps > BLEND_SPEED:

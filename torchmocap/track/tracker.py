@@ -251,8 +251,10 @@ class Tracker:
             for _ in range(max(1, refine)):
                 self.particles = sampler.step(self.particles, step_score, gen)
             self.last = sampler.estimate(self.particles)
+            err = int(self.score(self.last[None], obs)[0])
             if mode == "uninformed":          # informed and still frames keep their cheaper search
-                flags += self._recover(obs, n_fg, step_score, gen)
+                more, err = self._recover(obs, n_fg, err, step_score, gen)
+                flags += more
             evaluations = score.evaluations + (step_score.evaluations if step_score is not score else 0)
         reduced = self.last.clone()
         pose = self.space.to_full(reduced[None], self.template)[0]
@@ -262,38 +264,39 @@ class Tracker:
             self._previous_fg = [np.asarray(f, bool) for f in foreground]
         if self.proposal is not None:
             self.proposal.observe(reduced)
-        err = int(self.score(reduced[None], obs)[0]) if n_fg else 0
-        if n_fg:
+        if not n_fg:
+            err = 0
+        else:
             self._recent.append(err / n_fg)
         return FrameResult(frame, pose, reduced, evaluations, time.perf_counter() - t0, err, n_fg, flags,
                            mode if n_fg else "uninformed")
 
-    def _recover(self, obs, n_fg: int, score, gen) -> list[str]:
+    def _recover(self, obs, n_fg: int, err: int, score, gen) -> tuple[list[str], int]:
         """The preset's ``recover`` (uninformed frames): where the estimate fits ``recover_ratio``
         times worse (e_s relative to COUNT(I_F)) than the median of the last frames (of any mode),
         or leaves more than ``recover_residual`` pixels of mismatch ``recover_width`` px thick in
         some camera (:func:`~..observe.masks.thick_residual`), search the frame again from the set
         the sampler ended with, at ``recover_std`` times the diffusion, and keep the better fitting
-        of the two sets.  Returns the frame's flags.
-        The tests cost one full-resolution evaluation and one render, the second search the
-        evaluations of a frame."""
+        of the two sets.  ``err``: the estimate's shape error e_s at full resolution.  Returns the
+        frame's flags and the e_s of the estimate it keeps.  The residual test costs one render,
+        the second search the evaluations of a frame."""
         cfg = self.sampler.config
         if self.retry is None:
-            return []
-        err = float(self.score(self.last[None], obs)[0])
+            return [], err
         poor = (cfg.recover_ratio > 0 and len(self._recent) >= min(RECOVER_MIN_HISTORY, cfg.recover_window)
                 and err > cfg.recover_ratio * float(np.median(self._recent)) * n_fg)
         if not poor and cfg.recover_residual > 0:
             mask = self.renderer.render(self.fk(self.last[None]))[0].numpy()
             poor = thick_residual(obs, mask, cfg.recover_width) > cfg.recover_residual
         if not poor:
-            return []
+            return [], err
         again = self.retry.step(self.particles, score, gen)
         x = self.retry.estimate(again)
-        if float(self.score(x[None], obs)[0]) >= err:
-            return ["retried"]
+        err_again = int(self.score(x[None], obs)[0])
+        if err_again >= err:
+            return ["retried"], err
         self.particles, self.last = again, x
-        return ["retried", "recovered"]
+        return ["retried", "recovered"], err_again
 
     def _inform(self, foreground, score) -> tuple[str, int | None]:
         """Alg 6.1 lines 1-15: the mode of this frame and, for informed frames, the particle
