@@ -85,3 +85,7 @@ def test_a_leading_reference_pose_is_found_and_left_out_of_scene_motion():
     m = mocap_motion(data_file("cmu", "10_01.bvh"), 25.0, duration=0.2, progress=False, shape_iters=150,
                      pose_iters=100)
     assert "first 4 frames (a reference pose" in m.source and len(m.poses) == 5
+    assert m.start == pytest.approx(4 / 120) and m.restricted("tracking").centred().start == m.start
+    late = mocap_motion(data_file("cmu", "10_01.bvh"), 25.0, start=0.4, duration=0.1, progress=False,
+                        shape_iters=150, pose_iters=100)
+    assert late.start == pytest.approx(4 / 120 + 10 / 25)      # what the source's frame labels count from

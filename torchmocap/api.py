@@ -263,7 +263,7 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
         shift = moved.poses[0, :2] - motion.poses[0, :2]
         motion = moved
     streams = None if labels is None else read_track_labels(labels, len(motion.poses), motion.fps,
-                                                             label_fps=label_fps, start=start)
+                                                             label_fps=label_fps, start=motion.start)
     others = ()
     if second is not None:
         from .sim.motion import Motion

@@ -3,7 +3,7 @@ and resampling to a chosen frame rate (e.g. CMU 120 Hz -> 25 Hz)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -16,12 +16,14 @@ from ..errors import InputError
 @dataclass(frozen=True)
 class Motion:
     """``poses (T, 87)`` full poses, ``lengths (43,)`` (m) of the body that performs them,
-    ``fps`` and a one-line description of where they came from."""
+    ``fps``, a one-line description of where they came from and ``start``, the time (s) of
+    the first pose in the source recording (what its frame labels count from)."""
 
     poses: torch.Tensor
     lengths: torch.Tensor
     fps: float
     source: str
+    start: float = 0.0
 
     def restricted(self, dof_set: str) -> "Motion":
         """The motion projected onto a d.o.f. set (``configs/body/dof_sets.yaml``): parameters
@@ -32,7 +34,7 @@ class Motion:
         tables = load_tables()
         space = PoseSpace(tables, load_dof_set(tables, dof_set))
         poses = space.to_full(space.clamp(space.from_full(self.poses.double())))
-        return Motion(poses, self.lengths, self.fps, f"{self.source}, restricted to the {dof_set!r} d.o.f. set")
+        return replace(self, poses=poses, source=f"{self.source}, restricted to the {dof_set!r} d.o.f. set")
 
     def centred(self, target: tuple[float, float] = (0.0, 0.0)) -> "Motion":
         """The motion moved on the floor so that the box around its pelvis path is centred on
@@ -41,8 +43,8 @@ class Motion:
         shift = torch.tensor(target, dtype=torch.float64) - (xy.min(0).values + xy.max(0).values) / 2
         poses = self.poses.clone()
         poses[:, :2] += shift.to(poses.dtype)
-        return Motion(poses, self.lengths, self.fps, f"{self.source}, moved by ({float(shift[0]):+.2f}, "
-                      f"{float(shift[1]):+.2f}) m to centre its path in the rig")
+        return replace(self, poses=poses, source=f"{self.source}, moved by ({float(shift[0]):+.2f}, "
+                       f"{float(shift[1]):+.2f}) m to centre its path in the rig")
 
 
 def builtin_motion(model: BodyModel, frames: int = 75, fps: float = 25.0) -> torch.Tensor:
@@ -107,7 +109,7 @@ def mocap_motion(path: str | Path, fps: float = 25.0, *, asf: str | Path | None 
     is a reference pose rather than motion, and the blend from it into the motion
     (:func:`~..retarget.sources.leading_reference_frames`: CMU's BVH files begin with the
     T-pose), are left out, and ``start`` counts from the first frame of motion; the motion's
-    ``source`` says so."""
+    ``source`` says so and its ``start`` counts them."""
     from ..retarget.fit import load_correspondence, retarget
     from ..retarget.sources import leading_reference_frames, load_source
     src = load_source(path, asf=asf, bvh_unit=bvh_unit)
@@ -124,4 +126,4 @@ def mocap_motion(path: str | Path, fps: float = 25.0, *, asf: str | Path | None 
                f"motion) left out" if skip else "")
     return Motion(res.poses, res.lengths, fps,
                   f"{Path(path).name} ({src.fps:g} Hz){skipped}, frames {first}..{last - 1} at {fps:g} Hz, "
-                  f"retarget mean residual {1000 * float(res.residuals.mean()):.1f} mm")
+                  f"retarget mean residual {1000 * float(res.residuals.mean()):.1f} mm", skip / src.fps + first / fps)
