@@ -350,9 +350,9 @@ def test_a_poorly_fitting_frame_is_searched_again_and_keeps_the_better_fit(scene
     for factor, retried in [(1.4, False), (1.6, True)]:
         rec._recent.clear()
         rec._recent.extend([err / factor] * 10)
-        flags, kept = rec._recover(obs, int(obs.n_foreground.sum()), e_s, FrameScore(rec, obs),
-                                   torch.Generator().manual_seed(0))
-        assert ("retried" in flags) == retried, factor
+        flags, kept, residual = rec._recover(obs, int(obs.n_foreground.sum()), e_s, FrameScore(rec, obs),
+                                             torch.Generator().manual_seed(0))
+        assert ("retried" in flags) == retried and residual is None, factor      # no residual test here
         assert kept == int(rec.score(rec.last[None], obs)[0]) and (kept < e_s) == ("recovered" in flags)
 
 
@@ -382,6 +382,44 @@ def test_a_frame_that_leaves_a_limb_sized_mismatch_is_searched_again(scene, mode
         rows = run(residual, blob)
         assert all(("retried" in r.flags) == retried for r in rows), (residual, blob)
         assert all(r.evaluations == (2 if retried else 1) * base.evaluations for r in rows)
+
+
+def test_the_residual_test_discounts_the_mismatch_every_frame_leaves(scene, model, space):
+    """``recover.residual`` counts the mismatch above the median of the last frames' (a shadow
+    or a ghost in every frame of real footage calls for no search): a blob present in every
+    frame is searched again only until RECOVER_MIN_HISTORY frames are known, one that appears
+    after clean frames is searched; ``restore`` brings the history back."""
+    from dataclasses import replace
+    from torchmocap.track.tracker import RECOVER_MIN_HISTORY
+    sc = read_scene(scene)
+    cfg = replace(load_sampler("bihs_fast", space).scaled(0.3), recover_residual=100, recover_width=5)
+    x0 = space.from_full(sc.poses[:1])[0]
+
+    def frames(tr, blob_from, times):
+        out = []
+        for t in times:
+            fg = [m.copy() for m in sc.foreground(t)]
+            if t >= blob_from:
+                fg[1][5:17, 5:25] = True                    # 240 px, 12 px thick, far from the body
+            out.append(tr.track(t, fg))
+        return out
+
+    def tracker():
+        tr = Tracker(sc.cameras, model, space, cfg, sc.fps, sc.poses[0], seed=0)
+        tr.start(x0)
+        return tr
+
+    always = tracker()
+    rows = frames(always, 0, range(RECOVER_MIN_HISTORY + 2))
+    assert [("retried" in r.flags) for r in rows] == [True] * RECOVER_MIN_HISTORY + [False, False]
+    assert all(200 <= r.residual <= 300 for r in rows)
+    rows = frames(tracker(), 5, range(7))
+    assert [("retried" in r.flags) for r in rows] == [False] * 5 + [True, True]
+    assert all(r.residual < 100 for r in rows[:5])
+    for history, retried in [([240] * RECOVER_MIN_HISTORY, False), ([], True)]:
+        again = tracker()
+        again.restore(always.particles, always.last, residuals=history)
+        assert ("retried" in frames(again, 0, [RECOVER_MIN_HISTORY + 2])[0].flags) == retried
 
 
 def test_subject_is_located_from_the_masks(scene):

@@ -34,10 +34,12 @@
 #     0 = off) times the median of the last w frames, the whole strategy runs once more on the
 #     frame from the set it ended with, every diffusion std times f (default 50 frames, 2), and
 #     the better fitting estimate stays (stats.csv flags: retried, recovered); `residual: A`
-#     (pixels, 0 = off) searches a frame again also where its estimate leaves more than A pixels
-#     of mismatch at least `width` px thick (default 5) in some camera - foreground it leaves
-#     uncovered, or model outside the foreground, opened by a width px disc: the outline's thin
-#     seams of a good fit vanish, a lost limb stays (in pixels of the cameras' images)
+#     (pixels, 0 = off) searches a frame again also where its estimate leaves a mismatch at
+#     least `width` px thick (default 5) in some camera - foreground it leaves uncovered, or
+#     model outside the foreground, opened by a width px disc: the outline's thin seams of a
+#     good fit vanish, a lost limb stays - more than A pixels larger than the smallest such
+#     mismatch of the last w uninformed frames (what every frame leaves: nothing on clean
+#     masks, shadows or a ghost of the subject on real footage); in pixels of the images
 
 # Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
 # couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.
@@ -147,10 +149,10 @@ presets:
   bihs_robust:
     description: the default of `torchmocap track` - bihs with the swivel jumps of bihs_swivel and
       a second search of poorly fitting uninformed frames (a relative shape error above 1.3 x the
-      median of the last 50 frames, or a mismatch at least 5 px thick of more than 40 px in some
-      camera; at 2 x the diffusion std); on the whole CMU sessions 6 of 9 runs within the
-      robustness target against 4 of 9 for bihs, on the CMU kicks 83.7 % of the frames against
-      81.4 % (see the README)
+      median of the last 50 frames, or a mismatch at least 5 px thick in some camera 40 px larger
+      than the least of the last 50 frames'; at 2 x the diffusion std); on the whole CMU
+      sessions 6 of 9 runs within the robustness target against 4 of 9 for bihs, on the CMU
+      kicks 83.7 % of the frames against 81.4 % (see the README)
     estimate: mean
     jumps: {pairs: [[OAL.rt, UAL.rt], [OAR.rt, UAR.rt], [OSL.rt, USL.rt], [OSR.rt, USR.rt]],
             fraction: 0.1, size: 1.5708}

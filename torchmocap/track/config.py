@@ -79,8 +79,9 @@ class SamplerConfig:
     recover_window: int = 50
     recover_std: float = 2.0
     #: a second trigger of the same search (``recover.residual``): an uninformed frame whose
-    #: estimate leaves a mismatch at least ``recover_width`` px thick of more than
-    #: ``recover_residual`` pixels in some camera (0: never; :func:`~..observe.masks.thick_residual`)
+    #: estimate leaves a mismatch at least ``recover_width`` px thick in some camera more than
+    #: ``recover_residual`` pixels larger than the smallest of the last ``recover_window``
+    #: uninformed frames' (0: never; :func:`~..observe.masks.thick_residual`)
     recover_residual: int = 0
     recover_width: int = 5
 
@@ -122,7 +123,8 @@ class SamplerConfig:
             if self.recover_ratio > 0:
                 why.append(f"fitting {self.recover_ratio:g}x worse than the median of the last {self.recover_window}")
             if self.recover_residual > 0:
-                why.append(f"leaving over {self.recover_residual} px of mismatch {self.recover_width} px thick")
+                why.append(f"leaving over {self.recover_residual} px more mismatch {self.recover_width} px thick "
+                           f"than the least of the last {self.recover_window}")
             lines.append(f"  recovery: frames {' or '.join(why)} are searched again at {self.recover_std:g}x the "
                          f"diffusion std")
         for s in self.stages:

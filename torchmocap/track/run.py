@@ -340,7 +340,8 @@ class _Run:
             self.tracker.restore(ParticleSet(*(torch.from_numpy(st[k]) for k in ("x", "errors", "log_w"))),
                                  torch.from_numpy(st["last"]), previous,
                                  [torch.tensor(r["reduced"], dtype=torch.float64) for r in rows],
-                                 [r["shape_error"] / r["foreground"] for r in rows if r["foreground"]])
+                                 [r["shape_error"] / r["foreground"] for r in rows if r["foreground"]],
+                                 [r["residual"] for r in rows if r.get("residual") is not None])
         out.mkdir(parents=True, exist_ok=True)
         _atomic_json(out / "track.json", self.meta)
         if predictor is not None and self.opts.learn:
@@ -507,7 +508,8 @@ RECOVERY_FLAGS = {"retried", "recovered"}
 def _row(r: FrameResult) -> dict:
     return {"frame": r.frame, "pose": r.pose.tolist(), "reduced": r.reduced.tolist(),
             "evaluations": r.evaluations, "seconds": round(r.seconds, 6), "shape_error": r.shape_error,
-            "foreground": r.foreground, "relative_error": r.relative_error, "flags": r.flags, "mode": r.mode}
+            "foreground": r.foreground, "relative_error": r.relative_error, "flags": r.flags, "mode": r.mode,
+            "residual": r.residual}
 
 
 def mode_summary(rows: list[dict]) -> dict:

@@ -51,6 +51,8 @@ class FrameResult:
     fitted better).
     mode: ``"uninformed"`` (the full sampler), ``"informed"`` (predictions of a motion graph,
     then the low-variance sampler) or ``"still"`` (no motion: the minimal sampler), thesis Alg 6.1.
+    residual: the thick mismatch of the estimate (pixels, :func:`~..observe.masks.thick_residual`)
+    where the preset's ``recover.residual`` test ran (uninformed frames), else None.
     """
 
     frame: int
@@ -62,6 +64,7 @@ class FrameResult:
     foreground: int
     flags: list[str] = field(default_factory=list)
     mode: str = "uninformed"
+    residual: int | None = None
 
     @property
     def relative_error(self) -> float:
@@ -150,6 +153,7 @@ class Tracker:
         self.retry = (Sampler(sampler.scaled(1.0, sampler.recover_std), space, parents, sigma)
                       if sampler.recovers else None)
         self._recent: deque[float] = deque(maxlen=sampler.recover_window)
+        self._residuals: deque[int] = deque(maxlen=sampler.recover_window)
         self._previous_fg = None
         #: the image scale at which each mode's sampler scores (see the class docstring)
         self.scales = {"uninformed": float(score_scale), "informed": float(informed_scale),
@@ -175,18 +179,22 @@ class Tracker:
         self.last = x0[0].clone()
 
     def restore(self, particles: ParticleSet, last: torch.Tensor, previous_foreground=None,
-                estimates: list[torch.Tensor] | None = None, relative_errors: list[float] | None = None) -> None:
+                estimates: list[torch.Tensor] | None = None, relative_errors: list[float] | None = None,
+                residuals: list[int] | None = None) -> None:
         """Continue from a saved particle set (see :mod:`.run`); the first-frame search over
         initial hypotheses is already done.  ``previous_foreground``: the last frame's masks
         (for the no-motion test of informed tracking); ``estimates``: the ``(D,)`` estimates
         of the finished frames, which rebuild the neural proposal's snippet history;
-        ``relative_errors``: their :attr:`FrameResult.relative_error` (frames with foreground),
-        the history of the recovery test."""
+        ``relative_errors``: their :attr:`FrameResult.relative_error` (frames with foreground)
+        and ``residuals`` their :attr:`FrameResult.residual` (where measured), the histories of
+        the recovery tests."""
         self.particles = particles
         self.hypotheses = None
         self.last = last.double()
         self._recent.clear()
         self._recent.extend(float(e) for e in relative_errors or [])
+        self._residuals.clear()
+        self._residuals.extend(int(r) for r in residuals or [])
         if previous_foreground is not None:
             self._previous_fg = [np.asarray(f, bool) for f in previous_foreground]
         if self.proposal is not None:
@@ -222,7 +230,7 @@ class Tracker:
         if (obs.n_foreground == 0).any():
             flags.append("empty_camera")
         evaluations = 0
-        mode, winner = "uninformed", None
+        mode, winner, residual = "uninformed", None, None
         if n_fg == 0:
             flags = ["empty"]
         else:
@@ -253,7 +261,7 @@ class Tracker:
             self.last = sampler.estimate(self.particles)
             err = int(self.score(self.last[None], obs)[0])
             if mode == "uninformed":          # informed and still frames keep their cheaper search
-                more, err = self._recover(obs, n_fg, err, step_score, gen)
+                more, err, residual = self._recover(obs, n_fg, err, step_score, gen)
                 flags += more
             evaluations = score.evaluations + (step_score.evaluations if step_score is not score else 0)
         reduced = self.last.clone()
@@ -269,34 +277,50 @@ class Tracker:
         else:
             self._recent.append(err / n_fg)
         return FrameResult(frame, pose, reduced, evaluations, time.perf_counter() - t0, err, n_fg, flags,
-                           mode if n_fg else "uninformed")
+                           mode if n_fg else "uninformed", residual)
 
-    def _recover(self, obs, n_fg: int, err: int, score, gen) -> tuple[list[str], int]:
+    def _recover(self, obs, n_fg: int, err: int, score, gen) -> tuple[list[str], int, int | None]:
         """The preset's ``recover`` (uninformed frames): where the estimate fits ``recover_ratio``
         times worse (e_s relative to COUNT(I_F)) than the median of the last frames (of any mode),
-        or leaves more than ``recover_residual`` pixels of mismatch ``recover_width`` px thick in
-        some camera (:func:`~..observe.masks.thick_residual`), search the frame again from the set
-        the sampler ended with, at ``recover_std`` times the diffusion, and keep the better fitting
-        of the two sets.  ``err``: the estimate's shape error e_s at full resolution.  Returns the
-        frame's flags and the e_s of the estimate it keeps.  The residual test costs one render,
-        the second search the evaluations of a frame."""
+        or leaves a mismatch ``recover_width`` px thick in some camera
+        (:func:`~..observe.masks.thick_residual`) more than ``recover_residual`` pixels larger
+        than the smallest of the last uninformed frames' (0 before there are
+        ``RECOVER_MIN_HISTORY``), search the frame again from the set the sampler ended with, at
+        ``recover_std`` times the diffusion, and keep the better fitting of the two sets.  The
+        smallest recent mismatch is what every frame leaves (shadows or a ghost of the subject
+        on real footage; nothing on clean masks), so that only a new mismatch calls for the
+        search.  ``err``: the estimate's shape error e_s at full resolution.  Returns the
+        frame's flags, the e_s of the estimate it keeps and that estimate's thick mismatch (None
+        without the residual test).  The residual test costs one render (two where the second
+        search fits better), the second search the evaluations of a frame."""
         cfg = self.sampler.config
         if self.retry is None:
-            return [], err
+            return [], err, None
         poor = (cfg.recover_ratio > 0 and len(self._recent) >= min(RECOVER_MIN_HISTORY, cfg.recover_window)
                 and err > cfg.recover_ratio * float(np.median(self._recent)) * n_fg)
-        if not poor and cfg.recover_residual > 0:
-            mask = self.renderer.render(self.fk(self.last[None]))[0].numpy()
-            poor = thick_residual(obs, mask, cfg.recover_width) > cfg.recover_residual
-        if not poor:
-            return [], err
-        again = self.retry.step(self.particles, score, gen)
-        x = self.retry.estimate(again)
-        err_again = int(self.score(x[None], obs)[0])
-        if err_again >= err:
-            return ["retried"], err
-        self.particles, self.last = again, x
-        return ["retried", "recovered"], err_again
+        residual = self._residual(obs) if cfg.recover_residual > 0 else None
+        if residual is not None:
+            usual = (min(self._residuals)
+                     if len(self._residuals) >= min(RECOVER_MIN_HISTORY, cfg.recover_window) else 0)
+            poor = poor or residual > usual + cfg.recover_residual
+        flags = []
+        if poor:
+            flags = ["retried"]
+            again = self.retry.step(self.particles, score, gen)
+            x = self.retry.estimate(again)
+            err_again = int(self.score(x[None], obs)[0])
+            if err_again < err:
+                self.particles, self.last, err = again, x, err_again
+                flags.append("recovered")
+                residual = None if residual is None else self._residual(obs)
+        if residual is not None:
+            self._residuals.append(residual)
+        return flags, err, residual
+
+    def _residual(self, obs) -> int:
+        """The thick mismatch (pixels) of the current estimate (:func:`~..observe.masks.thick_residual`)."""
+        mask = self.renderer.render(self.fk(self.last[None]))[0].numpy()
+        return thick_residual(obs, mask, self.sampler.config.recover_width)
 
     def _inform(self, foreground, score) -> tuple[str, int | None]:
         """Alg 6.1 lines 1-15: the mode of this frame and, for informed frames, the particle
