@@ -356,6 +356,18 @@ def test_a_poorly_fitting_frame_is_searched_again_and_keeps_the_better_fit(scene
         assert kept == int(rec.score(rec.last[None], obs)[0]) and (kept < e_s) == ("recovered" in flags)
 
 
+def _track_with_blob(tr, sc, times, blob_from):
+    """Track ``times`` of scene ``sc`` with ``tr``; from frame ``blob_from`` on, camera 1 also sees
+    a 240 px blob, 12 px thick, far from the body (a lost arm's size)."""
+    out = []
+    for t in times:
+        fg = [m.copy() for m in sc.foreground(t)]
+        if t >= blob_from:
+            fg[1][5:17, 5:25] = True
+        out.append(tr.track(t, fg))
+    return out
+
+
 def test_a_frame_that_leaves_a_limb_sized_mismatch_is_searched_again(scene, model, space):
     """``recover.residual``: a frame whose estimate leaves more than that many pixels of
     mismatch ``width`` px thick in some camera is searched again even where its relative error
@@ -370,13 +382,7 @@ def test_a_frame_that_leaves_a_limb_sized_mismatch_is_searched_again(scene, mode
         tr = Tracker(sc.cameras, model, space, replace(base, recover_residual=residual, recover_width=5),
                      sc.fps, sc.poses[0], seed=0)
         tr.start(x0)
-        out = []
-        for t in range(3):
-            fg = [m.copy() for m in sc.foreground(t)]
-            if blob:
-                fg[1][5:17, 5:25] = True                    # 240 px, 12 px thick, far from the body
-            out.append(tr.track(t, fg))
-        return out
+        return _track_with_blob(tr, sc, range(3), 0 if blob else 3)
 
     for residual, blob, retried in [(200, True, True), (1, False, False), (300, True, False)]:
         rows = run(residual, blob)
@@ -385,7 +391,7 @@ def test_a_frame_that_leaves_a_limb_sized_mismatch_is_searched_again(scene, mode
 
 
 def test_the_residual_test_discounts_the_mismatch_every_frame_leaves(scene, model, space):
-    """``recover.residual`` counts the mismatch above the median of the last frames' (a shadow
+    """``recover.residual`` counts the mismatch above the smallest of the last frames' (a shadow
     or a ghost in every frame of real footage calls for no search): a blob present in every
     frame is searched again only until RECOVER_MIN_HISTORY frames are known, one that appears
     after clean frames is searched; ``restore`` brings the history back."""
@@ -395,31 +401,22 @@ def test_the_residual_test_discounts_the_mismatch_every_frame_leaves(scene, mode
     cfg = replace(load_sampler("bihs_fast", space).scaled(0.3), recover_residual=100, recover_width=5)
     x0 = space.from_full(sc.poses[:1])[0]
 
-    def frames(tr, blob_from, times):
-        out = []
-        for t in times:
-            fg = [m.copy() for m in sc.foreground(t)]
-            if t >= blob_from:
-                fg[1][5:17, 5:25] = True                    # 240 px, 12 px thick, far from the body
-            out.append(tr.track(t, fg))
-        return out
-
     def tracker():
         tr = Tracker(sc.cameras, model, space, cfg, sc.fps, sc.poses[0], seed=0)
         tr.start(x0)
         return tr
 
     always = tracker()
-    rows = frames(always, 0, range(RECOVER_MIN_HISTORY + 2))
+    rows = _track_with_blob(always, sc, range(RECOVER_MIN_HISTORY + 2), 0)
     assert [("retried" in r.flags) for r in rows] == [True] * RECOVER_MIN_HISTORY + [False, False]
     assert all(200 <= r.residual <= 300 for r in rows)
-    rows = frames(tracker(), 5, range(7))
+    rows = _track_with_blob(tracker(), sc, range(7), 5)
     assert [("retried" in r.flags) for r in rows] == [False] * 5 + [True, True]
     assert all(r.residual < 100 for r in rows[:5])
     for history, retried in [([240] * RECOVER_MIN_HISTORY, False), ([], True)]:
         again = tracker()
         again.restore(always.particles, always.last, residuals=history)
-        assert ("retried" in frames(again, 0, [RECOVER_MIN_HISTORY + 2])[0].flags) == retried
+        assert ("retried" in _track_with_blob(again, sc, [RECOVER_MIN_HISTORY + 2], 0)[0].flags) == retried
 
 
 def test_subject_is_located_from_the_masks(scene):

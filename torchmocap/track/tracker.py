@@ -149,7 +149,7 @@ class Tracker:
                          "informed": Sampler(sampler.scaled(*LOW_VARIANCE), space, parents, sigma),
                          "still": Sampler(sampler.scaled(*STILL), space, parents, sigma)}
         #: the second search of a poorly fitting frame (preset key ``recover``), and the relative
-        #: shape errors of the last frames that it compares with
+        #: shape errors and thick mismatches of the last frames that it compares with
         self.retry = (Sampler(sampler.scaled(1.0, sampler.recover_std), space, parents, sigma)
                       if sampler.recovers else None)
         self._recent: deque[float] = deque(maxlen=sampler.recover_window)
@@ -296,12 +296,12 @@ class Tracker:
         cfg = self.sampler.config
         if self.retry is None:
             return [], err, None
-        poor = (cfg.recover_ratio > 0 and len(self._recent) >= min(RECOVER_MIN_HISTORY, cfg.recover_window)
+        known = min(RECOVER_MIN_HISTORY, cfg.recover_window)          # frames of history the tests need
+        poor = (cfg.recover_ratio > 0 and len(self._recent) >= known
                 and err > cfg.recover_ratio * float(np.median(self._recent)) * n_fg)
         residual = self._residual(obs) if cfg.recover_residual > 0 else None
         if residual is not None:
-            usual = (min(self._residuals)
-                     if len(self._residuals) >= min(RECOVER_MIN_HISTORY, cfg.recover_window) else 0)
+            usual = min(self._residuals) if len(self._residuals) >= known else 0
             poor = poor or residual > usual + cfg.recover_residual
         flags = []
         if poor:
