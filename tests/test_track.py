@@ -537,6 +537,21 @@ def test_resume_refuses_other_settings(scene, tmp_path):
               resume=True, progress=False)
 
 
+def test_resume_refuses_a_preset_edited_since(scene, tmp_path):
+    """The run's options name the preset; its settings are what decide the poses, so a run of
+    an edited preset is not continued as if nothing had changed."""
+    from torchmocap.track.config import presets_path
+    presets = tmp_path / "presets.yaml"
+    base = presets_path().read_text() + "  mine:\n    stages: [*first, *legs, {params: all, layers: 2, particles: 50, std: STD}]\n"
+    presets.write_text(base.replace("STD", "0.5"))
+    opts = TrackOptions(preset="mine", presets_file=str(presets), particles_scale=0.2, stop=2)
+    track(scene, tmp_path / "r", opts, progress=False)
+    assert track(scene, tmp_path / "r", opts, resume=True, progress=False).resumed_from == 2
+    presets.write_text(base.replace("STD", "0.3"))
+    with pytest.raises(InputError, match="preset was edited"):
+        track(scene, tmp_path / "r", opts, resume=True, progress=False)
+
+
 def test_resume_accepts_runs_of_older_versions(scene, tmp_path):
     """A run written before an option existed resumes: matching options do not matter to a run
     without a motion model, but do to one with a graph (older runs matched raw snippets)."""
@@ -545,6 +560,7 @@ def test_resume_accepts_runs_of_older_versions(scene, tmp_path):
     meta = json.loads((tmp_path / "r" / "track.json").read_text())
     for k in ("match_features", "score_scale"):                # options newer than the run
         del meta["options"][k]
+    del meta["sampler_settings"]                               # so are the recorded sampler settings
     meta["options"]["stop"] = 3
     meta["frames"] = [0, 3]
     (tmp_path / "r" / "track.json").write_text(json.dumps(meta))

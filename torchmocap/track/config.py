@@ -8,8 +8,9 @@ expressed this way (see the YAML file's header).
 from __future__ import annotations
 
 import fnmatch
+import json
 import math
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from ..body.pose import PoseSpace, full_parameter_names
@@ -109,6 +110,14 @@ class SamplerConfig:
                               replace(s, branches=tuple(tuple(sc(x) for x in b) for b in s.branches))
                               for s in self.stages[len(head):])
         return replace(self, stages=stages)
+
+    def settings(self) -> dict:
+        """Everything that decides what the strategy does (all fields but the name and the
+        description), JSON-ready: ``--resume`` compares it, so that a run is not continued with a
+        preset that was edited since it was written."""
+        out = asdict(self)
+        del out["name"], out["description"]
+        return json.loads(json.dumps(out))
 
     def summary(self) -> str:
         lines = [f"{self.name}: {self.description}".rstrip(": "),

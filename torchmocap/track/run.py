@@ -303,7 +303,8 @@ class _Run:
         self.stop = stop
         self._near = None
         self.meta = {"format": "torchmocap-track", "version": 1, "dataset": str(Path(dataset).resolve()),
-                     "options": opts.to_json(), "sampler": sampler.summary(), "fps": data.fps,
+                     "options": opts.to_json(), "sampler": sampler.summary(),
+                     "sampler_settings": sampler.settings(), "fps": data.fps,
                      "frames": [opts.start, stop], "lengths": model.lengths.tolist(), "scale": scale,
                      "template": template.tolist(), "dof_names": list(space.names), "complete": False}
         self.frames_path, self.state_path = out / "frames.jsonl", out / "state.npz"
@@ -313,6 +314,11 @@ class _Run:
             old = json.loads((out / "track.json").read_text())
             if _effective(old.get("options")) != _effective(self.meta["options"]) or old.get("dataset") != self.meta["dataset"]:
                 raise InputError(f"{out} holds a run with other settings; resume needs the same dataset and options")
+            # (runs written before the settings were recorded cannot be checked and are continued)
+            if old.get("sampler_settings", self.meta["sampler_settings"]) != self.meta["sampler_settings"]:
+                raise InputError(f"{out} holds a run whose sampler settings differ from preset {opts.preset!r} as "
+                                 "it reads now (the preset was edited since); resume needs the same settings: "
+                                 "track into a new folder, or without --resume")
             self.rows = _read_frames(self.frames_path)
             self.resumed_from = len(self.rows)
         self.file = None
