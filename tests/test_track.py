@@ -288,8 +288,11 @@ def test_swivel_jumps_turn_one_pair_of_the_chosen_particles(space):
 
 def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert load_sampler("bihs", space).recover_ratio == 0           # off unless a preset asks
-    robust = load_sampler(TrackOptions().preset, space)              # the default: bihs + jumps + recovery
-    assert robust.name == "bihs_robust" and robust.stages == load_sampler("bihs", space).stages
+    robust = load_sampler(TrackOptions().preset, space)      # the default: bihs + final pass + jumps + recovery
+    bihs = load_sampler("bihs", space)
+    assert robust.name == "bihs_robust" and robust.stages[:-1] == bihs.stages   # + a pass over the whole state
+    polish = robust.stages[-1]
+    assert (polish.params, polish.layers, polish.particles, polish.std) == (tuple(range(space.dim)), 3, 300, 0.3)
     assert robust.jump_pairs == load_sampler("bihs_swivel", space).jump_pairs
     assert (robust.recover_ratio, robust.recover_window, robust.recover_std) == (1.3, 50, 2.0)
     assert (robust.recover_residual, robust.recover_width) == (40, 5)

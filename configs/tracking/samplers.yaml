@@ -147,12 +147,13 @@ presets:
       - *arms
 
   bihs_robust:
-    description: the default of `torchmocap track` - bihs with the swivel jumps of bihs_swivel and
+    description: the default of `torchmocap track` - bihs with the swivel jumps of bihs_swivel, a
+      final pass over the whole state (an APF of 3 layers x 300 particles from 0.3 sigma, which
+      refines torso and limbs together after the partitioned stages fixed them one by one), and
       a second search of poorly fitting uninformed frames (a relative shape error above 1.3 x the
       median of the last 50 frames, or a mismatch at least 5 px thick in some camera 40 px larger
-      than the least of the last 50 frames'; at 2 x the diffusion std); on the whole CMU
-      sessions 6 of 9 runs within the robustness target against 4 of 9 for bihs, on the CMU
-      kicks 83.7 % of the frames against 81.4 % (see the README)
+      than the least of the last 50 frames'; at 2 x the diffusion std); see the README for its
+      figures on the whole CMU sessions and the CMU kicks
     estimate: mean
     jumps: {pairs: [[OAL.rt, UAL.rt], [OAR.rt, UAR.rt], [OSL.rt, USL.rt], [OSR.rt, USR.rt]],
             fraction: 0.1, size: 1.5708}
@@ -161,6 +162,7 @@ presets:
       - *first
       - *legs
       - *arms
+      - {params: all, layers: 3, particles: 300, std: 0.3}
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41
