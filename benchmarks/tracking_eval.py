@@ -19,8 +19,10 @@ ground truth of the first frame, seed 0):
             evaluated after the temporal smoothing of `track --smooth W` for --smooth-windows
   heldout   the same on the CMU BVH trials 10_01, 10_03 and 11_01 (75-167 frames: soccer kicks,
             fast swings of arms and legs; their T-pose and its blend into the motion left out and
-            their run-up centred in the rig, `scene --centre`): motions unlike the exercise sessions that
-            tuned the presets (though they were in view when bihs_robust took `recover.residual`)
+            their run-up centred in the rig, `scene --centre`, and the cameras pulled back until
+            every joint stays in every image, `scene --radius fit`): motions unlike the exercise
+            sessions that tuned the presets (though they were in view when bihs_robust took
+            `recover.residual` and its final pass)
 
 Writes benchmarks/results/tracking/<experiment>/{summary.md, summary.json, errors.png} and
 every run's result folder.  Scenes are cached under benchmarks/results/tracking/scenes.
@@ -89,11 +91,14 @@ def sessions(args) -> None:
 
 def heldout(args) -> None:
     """The ``heldout`` experiment: the three CMU BVH trials of ../shared/data/cmu (kicks, with a
-    run-up: their paths are centred in the rig), whole, as the sessions experiment."""
+    run-up: their paths are centred in the rig, and the rig is as wide as it needs to be to see
+    the whole body in every frame), whole, as the sessions experiment.  At the default radius
+    (4 m) the body left the images of two cameras in up to 28 of 11_01's 124 frames."""
     data = args.source.parent
-    scenes = {stem: scene(f"{stem}_whole_centred_3cam", data / f"{stem}.bvh", 0.0, None, cameras=3, centre=True)
+    scenes = {stem: scene(f"{stem}_whole_centred_fit_3cam", data / f"{stem}.bvh", 0.0, None, cameras=3, centre=True,
+                          radius="fit")
               for stem in HELDOUT}
-    runs(args, "heldout", scenes, "the CMU BVH trials (centred)")
+    runs(args, "heldout", scenes, "the CMU BVH trials (centred, rig fitted to keep the body in view)")
 
 
 def runs(args, name: str, scenes: dict[str, Path], title: str) -> None:

@@ -17,7 +17,7 @@ from torchmocap.render.silhouette import SilhouetteRenderer
 from torchmocap.sim.motion import Motion, resample_poses, resample_positions, resample_times
 from torchmocap.sim.noise import SegmentationNoise
 from torchmocap.sim.objects import default_door, default_dynamic_objects, default_occluder
-from torchmocap.sim.scene import SceneOptions, builtin_scene_motion, write_scene
+from torchmocap.sim.scene import SceneOptions, builtin_scene_motion, fitting_radius, frames_out_of_view, write_scene
 
 SMALL = dict(size=(96, 72))
 
@@ -116,6 +116,12 @@ def test_resume_and_bad_scenes(tmp_path):
         read_scene(root)
     write_scene(root, motion, SceneOptions(**SMALL), resume=True, progress=False, sheet=False)
     assert all(np.array_equal(x, y) for x, y in zip(first, read_scene(root).foreground(3)))
+    # a scene interrupted before the rig's radius was an option (always 4 m) resumes at 4 m only
+    options = {k: v for k, v in meta["options"].items() if k != "radius"}
+    (root / "scene.json").write_text(json.dumps({**meta, "options": options, "complete": False}))
+    with pytest.raises(InputError, match="same motion and options"):
+        write_scene(root, motion, SceneOptions(**SMALL, radius=5.0), resume=True, progress=False, sheet=False)
+    write_scene(root, motion, SceneOptions(**SMALL), resume=True, progress=False, sheet=False)
     with pytest.raises(InputError, match="same motion and options"):
         write_scene(root, motion, SceneOptions(size=(64, 48)), resume=True, progress=False)
     with pytest.raises(FormatError, match="scene.json missing"):
@@ -171,6 +177,38 @@ def test_a_motion_that_leaves_the_rig_is_counted_and_can_be_centred(tmp_path, ca
     assert main(["scene", str(tmp_path / "cli"), "--frames", "4", "--size", "80x60", "--no-sheet", "--centre"]) == 0
     out = capsys.readouterr().out
     assert "to centre its path in the rig" in out and "warning" not in out
+
+
+def test_the_rig_radius_is_fitted_to_keep_a_long_path_in_view(tmp_path, capsys):
+    """A motion carried 4 m along x leaves some camera's image at the default 4 m radius;
+    fitting_radius finds the smallest radius (0.5 m steps) at which every joint stays in every
+    image, the step below does not; it names the problem where no radius up to the last does,
+    and refuses a ceiling rig; the scene command reports the fitted distance."""
+    motion = builtin_scene_motion(8)
+    poses = motion.poses.clone()
+    poses[:, 0] += torch.linspace(-2.0, 2.0, 8, dtype=poses.dtype)
+    joints = BodyModel(lengths=motion.lengths)(poses).joints.numpy()
+    opts = SceneOptions(**SMALL)
+    assert any(frames_out_of_view(opts.make_cameras(), joints).values())
+    r = fitting_radius(opts, joints)
+    assert r > 4.0
+    fits = [not any(frames_out_of_view(SceneOptions(**SMALL, radius=x).make_cameras(), joints).values())
+            for x in (r - 0.5, r)]
+    assert fits == [False, True]
+    with pytest.raises(InputError, match="no circle rig up to 4.5 m"):
+        fitting_radius(opts, joints, radii=[4.0, 4.5])
+    with pytest.raises(InputError, match="ceiling"):
+        fitting_radius(SceneOptions(rig="ceiling", cameras=4, **SMALL), joints)
+    with pytest.raises(InputError, match="radius"):
+        SceneOptions(radius=0.0)
+    assert main(["scene", str(tmp_path / "cli"), "--frames", "4", "--size", "80x60", "--no-sheet",
+                 "--radius", "fit"]) == 0
+    out = capsys.readouterr().out
+    assert "stand 4 m from the rig's centre" in out and "warning" not in out
+    assert json.loads((tmp_path / "cli" / "scene.json").read_text())["options"]["radius"] == 4.0
+    with pytest.raises(SystemExit):
+        main(["scene", str(tmp_path / "bad"), "--radius", "near"])
+    assert "'fit'" in capsys.readouterr().err
 
 
 def test_a_scene_of_two_people(tmp_path):

@@ -1,6 +1,7 @@
 """Python API mirroring the command line (``torchmocap <command>``): one function per command."""
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -224,7 +225,7 @@ def parse_size(text: str) -> tuple[int, int]:
 def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | Path | None = None,
                start: float = 0.0, duration: float | None = None, frames: int = 75,
                fps: float = 25.0, rig: str = "circle", cameras: int = 3, size: str = "384x288",
-               jitter: float = 0.0, holes: float = 0.0, blobs: float = 0.0, shadows: bool = False,
+               radius: float | str = 4.0, jitter: float = 0.0, holes: float = 0.0, blobs: float = 0.0, shadows: bool = False,
                length_error: float = 0.0, scale_error: float = 0.0, occluder: bool = False,
                dynamic_objects: int = 0, door: bool = False, colour: bool = False, kitchen: bool = False,
                labels: str | Path | None = None, label_fps: float = 120.0,
@@ -237,15 +238,20 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
     images); ``labels``: a label file of the source (see :func:`read_track_labels`) written as
     the scene's TUM-kitchen ``labels.csv``; ``centre``: move the source's motion so that its
     path is centred in the rig (:meth:`~.sim.motion.Motion.centred`; a second person keeps its
-    offset from the first).  The scene's ``scene.json`` counts, per camera, the frames in which
-    the body leaves the image (``frames_out_of_view``)."""
+    offset from the first).  ``radius``: the circle rig's camera distance (m), or ``"fit"``: the
+    smallest of 4, 4.5, ... 12 m at which every joint of every person stays in every camera's
+    image (:func:`~.sim.scene.fitting_radius`).  The scene's ``scene.json`` counts, per camera,
+    the frames in which the body leaves the image (``frames_out_of_view``)."""
     from .sim.motion import mocap_motion
     from .sim.noise import SegmentationNoise
     from .sim.objects import default_door, default_dynamic_objects, default_occluder, kitchen_counter
-    from .sim.scene import SceneOptions, builtin_scene_motion, write_scene
+    from .sim.scene import SceneOptions, builtin_scene_motion, fitting_radius, write_scene
+    fit = radius == "fit"
+    if not fit and not isinstance(radius, (int, float)):
+        raise InputError(f"the rig's radius must be a distance in m or 'fit', got {radius!r}")
     if kitchen:
         rig, cameras, occluder, door, colour = "ceiling", 4, True, True, True
-    options = SceneOptions(rig=rig, cameras=cameras, size=parse_size(size),
+    options = SceneOptions(rig=rig, cameras=cameras, size=parse_size(size), radius=4.0 if fit else float(radius),
                            noise=SegmentationNoise(jitter_px=jitter, holes=holes, blobs=blobs, shadows=shadows),
                            length_error_pct=length_error, scale_error_pct=scale_error,
                            occluders=((kitchen_counter() if kitchen else default_occluder()),) if occluder else (),
@@ -273,6 +279,10 @@ def make_scene(out: str | Path, *, source: str | Path | None = None, asf: str | 
         poses = b.poses[:len(motion.poses)].clone()
         poses[:, :2] += torch.tensor(second_offset, dtype=poses.dtype) + shift.to(poses.dtype)
         others = (Motion(poses, b.lengths, b.fps, f"{b.source} moved by {tuple(second_offset)} m"),)
+    if fit:
+        joints = np.concatenate([BodyModel(lengths=m.lengths)(m.poses).joints.detach().numpy()
+                                 for m in (motion, *others)], axis=1)
+        options = dataclasses.replace(options, radius=fitting_radius(options, joints))
     path = write_scene(out, motion, options, resume=resume, video=video, sheet=sheet, labels=streams,
                        others=others, progress=progress)
     return path, len(motion.poses)

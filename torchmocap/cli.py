@@ -185,6 +185,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="ground-level circle or ceiling corners (default: %(default)s)")
     s.add_argument("--cameras", type=int, default=3, help="number of cameras, 1-6 (ceiling: 1-4) (default: %(default)s)")
     s.add_argument("--size", default="384x288", help="image size WIDTHxHEIGHT (default: %(default)s)")
+    s.add_argument("--radius", default="4.0", type=_radius,
+                   help="circle rig: the cameras' distance from the rig's centre in m, or 'fit': the "
+                   "smallest of 4, 4.5, ... 12 m at which every joint stays in every camera's image in "
+                   "every frame (a walk or a kick otherwise leaves the images) (default: %(default)s)")
     s.add_argument("--jitter", type=float, default=0.0, help="boundary jitter, px std (default: off)")
     s.add_argument("--holes", type=float, default=0.0, help="mean holes per mask (default: off)")
     s.add_argument("--blobs", type=float, default=0.0, help="mean spurious blobs per mask (default: off)")
@@ -423,6 +427,19 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _radius(text: str) -> float | str:
+    """--radius: a positive distance in m or 'fit'."""
+    if text == "fit":
+        return text
+    try:
+        r = float(text)
+    except ValueError:
+        r = 0.0
+    if not r > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive distance in m or 'fit', got {text!r}")
+    return r
+
+
 def _pair(text: str) -> tuple[float, float]:
     try:
         x, y = (float(v) for v in text.split(","))
@@ -503,7 +520,7 @@ def main(argv: list[str] | None = None) -> int:
             path, n = api.make_scene(args.out, source=args.source, asf=args.asf, start=args.start,
                                      duration=args.duration, frames=args.frames, fps=args.fps,
                                      rig=args.rig, cameras=args.cameras, size=args.size,
-                                     jitter=args.jitter, holes=args.holes, blobs=args.blobs,
+                                     radius=args.radius, jitter=args.jitter, holes=args.holes, blobs=args.blobs,
                                      shadows=args.shadows, length_error=args.length_error,
                                      scale_error=args.scale_error, occluder=args.occluder,
                                      dynamic_objects=args.dynamic_objects, door=args.door,
@@ -517,8 +534,10 @@ def main(argv: list[str] | None = None) -> int:
             for cam, k in meta["frames_out_of_view"].items():
                 if k:
                     print(f"warning: the body leaves {cam}'s image in {k} of {n} frames (a joint outside it); "
-                          "the rig does not cover this motion there" + ("" if args.centre else
-                                                                      ": --centre moves its path to the rig's centre"))
+                          "the rig does not cover this motion there: --radius fit pulls the cameras back"
+                          + ("" if args.centre else ", --centre moves its path to the rig's centre"))
+            if args.radius == "fit":
+                print(f"the cameras stand {meta['options']['radius']:g} m from the rig's centre (--radius fit)")
         elif args.command == "track":
             if args.people and (args.person or args.exclude):
                 raise InputError("--people tracks every listed person: give it without --person and --exclude")

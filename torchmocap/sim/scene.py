@@ -42,6 +42,8 @@ class SceneOptions:
 
     rig: ``"circle"`` (ground-level cameras around the subject) or ``"ceiling"`` (room corners).
     cameras: 1-6 for ``circle``, 1-4 for ``ceiling``; size: image (width, height).
+    radius: ``circle`` only, the cameras' distance (m, horizontal) from the rig's target
+        (:func:`fitting_radius` finds one that keeps a motion in view).
     noise: segmentation noise of the foreground masks.
     length_error_pct: every inner length of the *tracking* body is the rendering body's times
         ``1 +- pct/100`` (sign drawn per length); scale_error_pct: the tracking body's outer
@@ -58,6 +60,7 @@ class SceneOptions:
     rig: str = "circle"
     cameras: int = 3
     size: tuple[int, int] = (384, 288)
+    radius: float = 4.0
     noise: SegmentationNoise = field(default_factory=SegmentationNoise)
     length_error_pct: float = 0.0
     scale_error_pct: float = 0.0
@@ -75,15 +78,23 @@ class SceneOptions:
         w, h = self.size
         if w < 8 or h < 8:
             raise InputError(f"image size must be at least 8x8, got {w}x{h}")
+        if not self.radius > 0:
+            raise InputError(f"the circle rig's radius must be a positive distance in m, got {self.radius}")
 
     def make_cameras(self) -> list[Camera]:
         if self.rig == "circle":
-            return circle_rig(self.cameras, size=tuple(self.size))
+            return circle_rig(self.cameras, radius=self.radius, size=tuple(self.size))
         return ceiling_rig(self.cameras, size=tuple(self.size))
 
     def to_json(self) -> dict:
         """The options as plain JSON data (tuples become lists)."""
         return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    @staticmethod
+    def upgraded(old: dict | None) -> dict | None:
+        """Options JSON of a scene written by an older version with the keys added since at
+        the values those versions used (``radius``: 4 m), to compare with :meth:`to_json`."""
+        return None if old is None else {"radius": 4.0, **old}
 
 
 def tracking_body(lengths: torch.Tensor, options: SceneOptions) -> tuple[torch.Tensor, float]:
@@ -168,7 +179,7 @@ def write_scene(out: str | Path, motion: Motion, options: SceneOptions = SceneOp
             "people": 1 + len(others), "other_sources": [o.source for o in others]}
     if resume and (out / "scene.json").exists():
         old = json.loads((out / "scene.json").read_text())
-        if (old.get("options") != meta["options"] or old.get("frames") != T or old.get("source") != motion.source
+        if (SceneOptions.upgraded(old.get("options")) != meta["options"] or old.get("frames") != T or old.get("source") != motion.source
                 or old.get("other_sources", []) != meta["other_sources"]):
             raise InputError(f"{out}: --resume needs the same motion and options as the interrupted run")
     elif out.exists() and any(out.iterdir()):
@@ -272,6 +283,21 @@ def frames_out_of_view(cams: list[Camera], joints: np.ndarray) -> dict[str, int]
     sizes = torch.tensor([c.size for c in cams], dtype=torch.float64)[None, :, None]
     out = (depth <= 0) | (uv < 0).any(-1) | (uv > sizes - 1).any(-1)
     return {c.name: int(n) for c, n in zip(cams, out.any(-1).sum(0).tolist())}
+
+
+def fitting_radius(options: SceneOptions, joints: np.ndarray, radii=np.arange(4.0, 12.01, 0.5)) -> float:
+    """The smallest of ``radii`` (m) at which a ``circle`` rig of ``options`` sees every joint
+    of ``joints (T, J, 3)`` (all people's, stacked along J) in every camera's image in every
+    frame (:func:`frames_out_of_view`); raises :class:`InputError` where none does (a path too
+    long for the rig: centre it, or clip the motion)."""
+    if options.rig != "circle":
+        raise InputError(f"only a circle rig's radius can be fitted, not the {options.rig!r} rig's")
+    for r in radii:
+        cams = dataclasses.replace(options, radius=float(r)).make_cameras()
+        if not any(frames_out_of_view(cams, joints).values()):
+            return float(r)
+    raise InputError(f"no circle rig up to {radii[-1]:g} m radius sees the whole motion in every frame; "
+                     "centre its path (--centre) or clip it (--start/--duration)")
 
 
 def write_mask_videos(root: Path, cams: list[Camera], frames: int, fps: float) -> list[Path]:
