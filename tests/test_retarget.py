@@ -33,6 +33,25 @@ def test_retarget_cmu_amc_residual():
     assert r.residuals.mean() < 0.020
 
 
+def test_a_frame_stuck_far_from_its_source_is_repaired_where_every_frame_is_off_by_centimetres():
+    """CMU's BVH collars and neck sit 45-55 mm from ours in every frame of 11_01, so no frame
+    was within the absolute 3 cm threshold and none could seed a repair: frames 95 and 96 kept
+    a left arm 133-152 mm from the source's (a jump of the truth's hand of 24 cm in one frame,
+    where the source's moved 8).  Relative to the median frame they are repaired; the AMC
+    sessions, whose median frame is within 12 mm, are unaffected (the threshold stays 3 cm)."""
+    from torchmocap.retarget.sources import leading_reference_frames
+    from torchmocap.sim.motion import resample_positions
+    src = load_source(data_file("cmu", "11_01.bvh"))
+    skip, _ = leading_reference_frames(src.positions, src.fps)
+    pos = resample_positions(src.positions[skip:], src.fps, 25.0)[88:100]
+    corr = load_correspondence(src.correspondence)
+    kw = dict(shape_frames=4, progress=False)
+    worst = {ratio: retarget(pos, src.names, corr, repair_ratio=ratio, **kw).residuals.max(1).values
+             for ratio in (0.0, 1.5)}
+    assert worst[0.0].max() > 0.12                     # frames 95/96 (7/8 here) stuck without the ratio
+    assert worst[1.5].max() < 1.5 * worst[1.5].median() and worst[1.5].max() < 0.07
+
+
 def test_retarget_pose2sim_keypoints():
     """Pose2Sim's TRC keypoints (in its calibration's world frame) retarget onto our body, and
     the fitted body projects onto the keypoints in every camera."""

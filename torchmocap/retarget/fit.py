@@ -132,7 +132,7 @@ def retarget(source_positions, source_names, correspondence: Correspondence,
              model: BodyModel | None = None, *, shape_frames: int = 120, shape_iters: int = 600,
              pose_iters: int = 300, lr: float = 0.03, length_prior: float = 1e-3,
              batch: int = 2048, repair_rounds: int = 4, repair_threshold: float = 0.03,
-             progress: bool = True) -> RetargetResult:
+             repair_ratio: float = 1.5, progress: bool = True) -> RetargetResult:
     """Fit lengths and full poses to ``source_positions (T, S, 3)`` (metres, z-up world).
 
     Args:
@@ -140,8 +140,11 @@ def retarget(source_positions, source_names, correspondence: Correspondence,
         shape_frames: frames (evenly spread) used to fit the lengths.
         length_prior: weight pulling the lengths towards a scaled copy of the mean lengths.
         batch: frames per optimisation batch in stage 2.
-        repair_rounds, repair_threshold: frames whose worst joint is further than the threshold
-            (m) are refitted from the pose of the nearest good frame, up to this many times.
+        repair_rounds, repair_threshold, repair_ratio: frames whose worst joint is further than
+            the threshold (m), or than ``repair_ratio`` times the median frame's worst joint where
+            that is larger (a source whose joints sit further from ours everywhere, as CMU's BVH
+            collar and neck do, 45-55 mm in every frame), are refitted from the pose of the
+            nearest good frame, up to this many times.
     """
     model = model or BodyModel()
     X = torch.as_tensor(np.asarray(source_positions), dtype=torch.float64)
@@ -197,10 +200,11 @@ def retarget(source_positions, source_names, correspondence: Correspondence,
     # repair: frames that fit badly restart from their best neighbour's pose
     for _ in range(repair_rounds):
         err = fit.frame_error(out)
-        bad = torch.nonzero(err > repair_threshold).flatten()
+        limit = max(repair_threshold, repair_ratio * float(err.median()))
+        bad = torch.nonzero(err > limit).flatten()
         if len(bad) == 0:
             break
-        good = err <= repair_threshold
+        good = err <= limit
         cand = []
         for t in bad.tolist():
             lo = next((u for u in range(t - 1, -1, -1) if good[u]), None)
