@@ -317,6 +317,31 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert not _one_stage_preset(tmp_path, space, "recover: {}").recovers
 
 
+def test_the_default_doubles_the_spine_and_neck_sigma_and_bad_factors_are_named(tmp_path, scene, model, space):
+    """bihs_robust's ``sigma: {spine: 2, neck: 2}``: the coupled spine and neck parameters of
+    the tracking set (LS, US, HS) diffuse at twice the motion model's sigma in every sampler of
+    the tracker (first search, second search, informed); every other parameter, and every
+    preset without the key, keeps eq 4.19's sigma; factors of overlapping partitions multiply."""
+    robust, bihs = load_sampler("bihs_robust", space), load_sampler("bihs", space)
+    coupled = [i for i, n in enumerate(space.names) if n.split(".")[0] in ("LS", "US", "HS")]
+    assert len(coupled) == 9 and robust.sigma_scale == tuple((i, 2.0) for i in coupled)
+    assert bihs.sigma_scale == () and "sigma of 9 parameters times 2" in robust.summary()
+    base = space.sigma(25.0).double()
+    want = base.clone()
+    want[coupled] *= 2
+    assert torch.equal(robust.motion_sigma(base), want) and torch.equal(bihs.motion_sigma(base), base)
+    sc = read_scene(scene)
+    tr = Tracker(sc.cameras, model, space, robust, sc.fps, sc.poses[0])
+    assert all(torch.equal(s.sigma, robust.motion_sigma(space.sigma(sc.fps)).double())
+               for s in (tr.sampler, tr.retry, tr.samplers["informed"]))
+    cfg = _one_stage_preset(tmp_path, space, "sigma: {b: 1.5}")
+    assert torch.allclose(cfg.motion_sigma(base), 1.5 * base)
+    for key, msg in [("sigma: {b: 0}", r"sigma\.b.*positive number"), ("sigma: {b: yes}", r"sigma\.b.*positive number"),
+                     ("sigma: {arms: 2}", r"sigma\.arms.*unknown partition"), ("sigma: [b]", r"sigma.*mapping")]:
+        with pytest.raises(FormatError, match=msg):
+            _one_stage_preset(tmp_path, space, key)
+
+
 def test_a_poorly_fitting_frame_is_searched_again_and_keeps_the_better_fit(scene, model, space):
     """With ``recover`` a frame whose estimate fits worse than ratio x the median relative
     shape error of the last frames runs the sampler again (twice the evaluations, flag
@@ -549,6 +574,10 @@ def test_resume_refuses_a_preset_edited_since(scene, tmp_path):
     presets.write_text(base.replace("STD", "0.5"))
     opts = TrackOptions(preset="mine", presets_file=str(presets), particles_scale=0.2, stop=2)
     track(scene, tmp_path / "r", opts, progress=False)
+    assert track(scene, tmp_path / "r", opts, resume=True, progress=False).resumed_from == 2
+    meta = json.loads((tmp_path / "r" / "track.json").read_text())   # recorded before `sigma` existed
+    del meta["sampler_settings"]["sigma_scale"]
+    (tmp_path / "r" / "track.json").write_text(json.dumps(meta))
     assert track(scene, tmp_path / "r", opts, resume=True, progress=False).resumed_from == 2
     presets.write_text(base.replace("STD", "0.3"))
     with pytest.raises(InputError, match="preset was edited"):

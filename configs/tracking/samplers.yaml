@@ -29,6 +29,9 @@
 #     a pair (an upper limb's torsion and the lower limb's), a share q of the particles turns
 #     one such pair by +a and -a rad (either sign): a straight limb keeps its shape and its
 #     hand or foot, a bent one swings about the upper limb's axis
+#   sigma: {partition: factor, ...}  the motion model's sigma (eq 4.19) of a partition's
+#     parameters times the factor, in every stage and search (ours; overlapping partitions'
+#     factors multiply)
 #   recover: {ratio: r, window: w, std: f}  a second search of poorly fitting frames (ours): where
 #     an uninformed frame's estimate has a relative shape error e_s / COUNT(I_F) above r (>= 1;
 #     0 = off) times the median of the last w frames, the whole strategy runs once more on the
@@ -48,6 +51,8 @@ partitions:
   pelvis_lower_torso: ["BEC.*", "LS.*", "ULW.*", "OLW.*"]
   upper_torso: ["US.*", "UBW.*", "OBW.*", "UHW.*", "BRK.*"]
   head: ["HS.*", "OHW.*", "KO.*", "SEH.*"]
+  spine: ["LS.*", "US.*", "ULW.*", "OLW.*", "UBW.*", "OBW.*", "UHW.*", "BRK.*"]
+  neck: ["HS.*", "OHW.*", "KO.*"]
   thigh_L: ["OSL.rn", "OSL.rb"]
   shank_L: ["OSL.rt", "USL.*", "FUL.*", "FBL.*"]
   thigh_R: ["OSR.rn", "OSR.rb"]
@@ -152,12 +157,14 @@ presets:
       refines torso and limbs together after the partitioned stages fixed them one by one), and
       a second search of poorly fitting uninformed frames (a relative shape error above 1.3 x the
       median of the last 50 frames, or a mismatch at least 5 px thick in some camera 40 px larger
-      than the least of the last 50 frames'; at 2 x the diffusion std); see the README for its
-      figures on the whole CMU sessions and the CMU kicks
+      than the least of the last 50 frames'; at 2 x the diffusion std), with twice the motion
+      model's sigma for the spine and neck (kicks bend them 3-5 sigma in a frame); see the README
+      for its figures on the whole CMU sessions and the CMU kicks
     estimate: mean
     jumps: {pairs: [[OAL.rt, UAL.rt], [OAR.rt, UAR.rt], [OSL.rt, USL.rt], [OSR.rt, USR.rt]],
             fraction: 0.1, size: 1.5708}
     recover: {ratio: 1.3, window: 50, std: 2.0, residual: 40, width: 5}
+    sigma: {spine: 2, neck: 2}
     stages:
       - *first
       - *legs

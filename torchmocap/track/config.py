@@ -13,6 +13,8 @@ import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+import torch
+
 from ..body.pose import PoseSpace, full_parameter_names
 from ..config import config_dir, load_yaml
 from ..errors import FormatError, InputError
@@ -85,6 +87,9 @@ class SamplerConfig:
     #: uninformed frames' (0: never; :func:`~..observe.masks.thick_residual`)
     recover_residual: int = 0
     recover_width: int = 5
+    #: the motion model's sigma of some parameters times a factor (preset key ``sigma``:
+    #: {partition: factor}): (reduced index, factor) pairs, for every stage and every search
+    sigma_scale: tuple[tuple[int, float], ...] = ()
 
     @property
     def recovers(self) -> bool:
@@ -95,6 +100,14 @@ class SamplerConfig:
     def evaluations(self) -> int:
         """Nominal particle evaluations per frame (fewer with adaptive sample sets)."""
         return sum(s.evaluations for s in self.stages)
+
+    def motion_sigma(self, sigma: torch.Tensor) -> torch.Tensor:
+        """``(D,)`` the motion model's per-frame sigma (eq 4.19) with the preset's ``sigma``
+        factors applied (a copy)."""
+        out = sigma.clone()
+        for i, f in self.sigma_scale:
+            out[i] = out[i] * f
+        return out
 
     def scaled(self, factor: float, std: float = 1.0, layers: float = 1.0) -> "SamplerConfig":
         """The same strategy with every particle count multiplied by ``factor`` (>= 20 each),
@@ -136,6 +149,10 @@ class SamplerConfig:
                            f"than the least of the last {self.recover_window}")
             lines.append(f"  recovery: frames {' or '.join(why)} are searched again at {self.recover_std:g}x the "
                          f"diffusion std")
+        if self.sigma_scale:
+            factors = sorted({f for _, f in self.sigma_scale})
+            lines.append(f"  motion model: the sigma of {len(self.sigma_scale)} parameters times "
+                         f"{', '.join(f'{f:g}' for f in factors)}")
         for s in self.stages:
             if isinstance(s, AnnealStage):
                 lines.append(f"  {s.label}: {len(s.params)} d.o.f., {s.layers} layers x {s.particles}")
@@ -292,6 +309,15 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
         fail(f"recover.residual must be an area in pixels (0: off), got {residual!r}", "recover.residual")
     if not isinstance(width, int) or isinstance(width, bool) or width < 2:
         fail(f"recover.width must be a thickness in pixels (>= 2), got {width!r}", "recover.width")
+    scale = p.get("sigma", {})
+    if not isinstance(scale, dict):
+        fail("sigma must be a mapping of partition names to factors (e.g. {spine: 2})", "sigma")
+    sigma_scale = {}
+    for part, f in scale.items():
+        if not isinstance(f, (int, float)) or isinstance(f, bool) or not f > 0:
+            fail(f"the factor of {part!r} must be a positive number, got {f!r}", f"sigma.{part}")
+        for i in resolve(part, f"sigma.{part}"):
+            sigma_scale[i] = sigma_scale.get(i, 1.0) * float(f)
     cfg = SamplerConfig(name, str(p.get("description", "")).strip(), tuple(stages),
                         diffusion=str(p.get("diffusion", "constant")),
                         final_std_ratio=float(p.get("final_std_ratio", 0.1)), beta=float(p.get("beta", 8.0)),
@@ -299,7 +325,7 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
                         elitist=bool(p.get("elitist", True)), jump_pairs=jump_pairs,
                         jump_fraction=float(fraction), jump_size=float(size), recover_ratio=float(ratio),
                         recover_window=int(window), recover_std=float(rstd), recover_residual=int(residual),
-                        recover_width=int(width))
+                        recover_width=int(width), sigma_scale=tuple(sorted(sigma_scale.items())))
     if cfg.diffusion not in DIFFUSION:
         fail(f"diffusion must be one of {DIFFUSION}, got {cfg.diffusion!r}", "diffusion")
     if cfg.estimate not in ESTIMATES:

@@ -142,6 +142,8 @@ def _atomic_json(path: Path, data: dict) -> None:
 
 #: options added since runs were first written, with the values that give the older behaviour
 LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0, "people": [], "complete_foreground": 0}
+#: sampler settings added since they were first recorded, at the values runs before them used
+LEGACY_SAMPLER_SETTINGS = {"sigma_scale": []}
 #: options that only matter to runs with a motion model
 MOTION_OPTIONS = ("match_features", "match_radius", "joint_motion")
 
@@ -315,7 +317,8 @@ class _Run:
             if _effective(old.get("options")) != _effective(self.meta["options"]) or old.get("dataset") != self.meta["dataset"]:
                 raise InputError(f"{out} holds a run with other settings; resume needs the same dataset and options")
             # (runs written before the settings were recorded cannot be checked and are continued)
-            if old.get("sampler_settings", self.meta["sampler_settings"]) != self.meta["sampler_settings"]:
+            recorded = old.get("sampler_settings")
+            if recorded is not None and {**LEGACY_SAMPLER_SETTINGS, **recorded} != self.meta["sampler_settings"]:
                 raise InputError(f"{out} holds a run whose sampler settings differ from preset {opts.preset!r} as "
                                  "it reads now (the preset was edited since); resume needs the same settings: "
                                  "track into a new folder, or without --resume")

@@ -115,7 +115,8 @@ class Tracker:
         model: the tracking body (its inner lengths).
         space: the d.o.f. set tracked; parameters outside it keep the template's values.
         sampler: the sampling strategy (:func:`~.config.load_sampler`).
-        fps: frame rate (sets the motion model's sigma, eq 4.19).
+        fps: frame rate (sets the motion model's sigma, eq 4.19, times the preset's ``sigma``
+            factors).
         template: ``(87,)`` full pose supplying the inactive parameters.
         scale: outer-shape scale of the tracking body.
         seed: random seed; backend: rasteriser backend.
@@ -142,7 +143,7 @@ class Tracker:
         ell = OuterShape(model.tables).primitives(model.lengths, scale)
         self.renderer = SilhouetteRenderer(cameras, ell, backend=backend)
         self.fk = FastKinematics(model, space, self.template)
-        parents, sigma = model.parents.tolist(), space.sigma(fps)
+        parents, sigma = model.parents.tolist(), sampler.motion_sigma(space.sigma(fps))
         self.sampler = Sampler(sampler, space, parents, sigma)
         self.predictor = predictor
         self.samplers = {"uninformed": self.sampler,
