@@ -92,9 +92,10 @@ class SceneOptions:
 
     @staticmethod
     def upgraded(old: dict | None) -> dict | None:
-        """Options JSON of a scene written by an older version with the keys added since at
-        the values those versions used (``radius``: 4 m), to compare with :meth:`to_json`."""
-        return None if old is None else {"radius": 4.0, **old}
+        """Options JSON of a scene written by an older version with the options added since at
+        their defaults, which are what those versions did (``radius``: 4 m), to compare with
+        :meth:`to_json` (as ``segment`` compares its settings)."""
+        return None if old is None else {**SceneOptions().to_json(), **old}
 
 
 def tracking_body(lengths: torch.Tensor, options: SceneOptions) -> tuple[torch.Tensor, float]:
