@@ -43,6 +43,15 @@
 #     good fit vanish, a lost limb stays - more than A pixels larger than the smallest such
 #     mismatch of the last w uninformed frames (what every frame leaves: nothing on clean
 #     masks, shadows or a ghost of the subject on real footage); in pixels of the images
+#   proposals: {limbs: [[upper, lower], ...], draws: n, keep: k, lower_draws: m, render: r,
+#     share: q}  limb proposals from the silhouettes for the second search (ours, needs
+#     `recover`): per limb, n draws of the `upper` partition's parameters within the joint
+#     limits (the rest of the body at the estimate) are ranked by how many points of the upper
+#     segment's axis fall on the foreground in every camera (twice on foreground the rest of
+#     the body leaves uncovered), the best k draw the `lower` partition m times each, ranked by
+#     the lower segments' points, and the best r are rendered; where the best of them fits
+#     better than the estimate, a share q of the particles takes its limb before the second
+#     search (stats.csv flag: proposed).  Defaults 3000, 30, 150, 64, 0.3
 
 # Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
 # couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.
@@ -157,14 +166,18 @@ presets:
       refines torso and limbs together after the partitioned stages fixed them one by one), and
       a second search of poorly fitting uninformed frames (a relative shape error above 1.3 x the
       median of the last 50 frames, or a mismatch at least 5 px thick in some camera 40 px larger
-      than the least of the last 50 frames'; at 2 x the diffusion std), with twice the motion
-      model's sigma for the spine and neck (kicks bend them 3-5 sigma in a frame); see the README
-      for its figures on the whole CMU sessions and the CMU kicks
+      than the least of the last 50 frames'; at 2 x the diffusion std) that starts from limbs
+      found in the silhouettes (proposals; an arm left behind by a fast swing is too far for the
+      diffusion), with twice the motion model's sigma for the spine and neck (kicks bend them 3-5
+      sigma in a frame); see the README for its figures on the whole CMU sessions and the CMU
+      kicks
     estimate: mean
     jumps: {pairs: [[OAL.rt, UAL.rt], [OAR.rt, UAR.rt], [OSL.rt, USL.rt], [OSR.rt, USR.rt]],
             fraction: 0.1, size: 1.5708}
     recover: {ratio: 1.3, window: 50, std: 2.0, residual: 40, width: 5}
     sigma: {spine: 2, neck: 2}
+    proposals: {limbs: [[upper_arm_L, forearm_L], [upper_arm_R, forearm_R], [thigh_L, shank_L],
+                        [thigh_R, shank_R]]}
     stages:
       - *first
       - *legs

@@ -55,6 +55,27 @@ class BranchStage:
 
 
 @dataclass(frozen=True)
+class ProposalConfig:
+    """Limb proposals for the second search (preset key ``proposals``, see
+    :mod:`.limb_proposals`): ``limbs`` as (upper, lower) reduced indices; per limb ``draws``
+    upper segments, of which the best ``keep`` draw ``lower_draws`` lower ones each, the best
+    ``render`` candidates are rendered, and a share ``share`` of the particles takes the best
+    where it fits better than the estimate."""
+
+    limbs: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]
+    draws: int = 3000
+    keep: int = 30
+    lower_draws: int = 150
+    render: int = 64
+    share: float = 0.3
+
+    @property
+    def evaluations(self) -> int:
+        """Renders per searched frame."""
+        return len(self.limbs) * self.render
+
+
+@dataclass(frozen=True)
 class SamplerConfig:
     """A resolved sampling strategy (see ``configs/tracking/samplers.yaml``)."""
 
@@ -90,6 +111,8 @@ class SamplerConfig:
     #: the motion model's sigma of some parameters times a factor (preset key ``sigma``:
     #: {partition: factor}): (reduced index, factor) pairs, for every stage and every search
     sigma_scale: tuple[tuple[int, float], ...] = ()
+    #: limb proposals for the second search (preset key ``proposals``), or None
+    proposals: ProposalConfig | None = None
 
     @property
     def recovers(self) -> bool:
@@ -149,6 +172,10 @@ class SamplerConfig:
                            f"than the least of the last {self.recover_window}")
             lines.append(f"  recovery: frames {' or '.join(why)} are searched again at {self.recover_std:g}x the "
                          f"diffusion std")
+        if self.proposals is not None:
+            p = self.proposals
+            lines.append(f"  limb proposals in the second search: {len(p.limbs)} limbs, {p.draws} upper x "
+                         f"{p.keep} kept x {p.lower_draws} lower draws, {p.render} rendered, share {p.share:g}")
         if self.sigma_scale:
             factors = sorted({f for _, f in self.sigma_scale})
             lines.append(f"  motion model: the sigma of {len(self.sigma_scale)} parameters times "
@@ -318,6 +345,11 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
             fail(f"the factor of {part!r} must be a positive number, got {f!r}", f"sigma.{part}")
         for i in resolve(part, f"sigma.{part}"):
             sigma_scale[i] = sigma_scale.get(i, 1.0) * float(f)
+    proposals = p.get("proposals")
+    if proposals is not None:
+        proposals = _proposals(proposals, resolve, fail)
+        if not (ratio > 0 or residual > 0):
+            fail("limb proposals feed the second search: they need recover (ratio or residual)", "proposals")
     cfg = SamplerConfig(name, str(p.get("description", "")).strip(), tuple(stages),
                         diffusion=str(p.get("diffusion", "constant")),
                         final_std_ratio=float(p.get("final_std_ratio", 0.1)), beta=float(p.get("beta", 8.0)),
@@ -325,7 +357,8 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
                         elitist=bool(p.get("elitist", True)), jump_pairs=jump_pairs,
                         jump_fraction=float(fraction), jump_size=float(size), recover_ratio=float(ratio),
                         recover_window=int(window), recover_std=float(rstd), recover_residual=int(residual),
-                        recover_width=int(width), sigma_scale=tuple(sorted(sigma_scale.items())))
+                        recover_width=int(width), sigma_scale=tuple(sorted(sigma_scale.items())),
+                        proposals=proposals)
     if cfg.diffusion not in DIFFUSION:
         fail(f"diffusion must be one of {DIFFUSION}, got {cfg.diffusion!r}", "diffusion")
     if cfg.estimate not in ESTIMATES:
@@ -342,3 +375,38 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
     if missing:
         fail(f"no stage estimates {', '.join(missing)}", "stages")
     return cfg
+
+
+def _proposals(spec, resolve, fail) -> ProposalConfig | None:
+    """The preset key ``proposals`` (see :class:`ProposalConfig`); limbs of which the d.o.f. set
+    lacks the upper or the lower parameters are left out (None if all are)."""
+    keys = ("limbs", "draws", "keep", "lower_draws", "render", "share")
+    if not isinstance(spec, dict) or set(spec) - set(keys) or "limbs" not in spec:
+        fail(f"proposals must be a mapping with the key limbs and optionally {', '.join(keys[1:])}", "proposals")
+    items = spec["limbs"]
+    if not isinstance(items, list) or not items or not all(isinstance(q, list) and len(q) == 2 for q in items):
+        fail("proposals.limbs must be a list of [upper, lower] partitions (e.g. [upper_arm_L, forearm_L])",
+             "proposals.limbs")
+    limbs = []
+    for k, (up, low) in enumerate(items):
+        upper, lower = resolve(up, f"proposals.limbs[{k}]"), resolve(low, f"proposals.limbs[{k}]")
+        if set(upper) & set(lower):
+            fail(f"the partitions {up!r} and {low!r} share parameters", f"proposals.limbs[{k}]")
+        if upper and lower:
+            limbs.append((upper, lower))
+    counts = {}
+    defaults = ProposalConfig(())
+    for key in keys[1:5]:
+        v = spec.get(key, getattr(defaults, key))
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            fail(f"proposals.{key} must be a positive integer, got {v!r}", f"proposals.{key}")
+        counts[key] = v
+    if counts["keep"] > counts["draws"]:
+        fail(f"proposals.keep ({counts['keep']}) cannot exceed proposals.draws ({counts['draws']})", "proposals.keep")
+    if counts["render"] > counts["keep"] * counts["lower_draws"]:
+        fail(f"proposals.render ({counts['render']}) cannot exceed keep x lower_draws "
+             f"({counts['keep'] * counts['lower_draws']})", "proposals.render")
+    share = spec.get("share", defaults.share)
+    if not isinstance(share, (int, float)) or isinstance(share, bool) or not 0 < share <= 1:
+        fail(f"proposals.share must be in (0, 1], got {share!r}", "proposals.share")
+    return ProposalConfig(tuple(limbs), share=float(share), **counts) if limbs else None

@@ -24,6 +24,7 @@ from ..errors import InputError
 from ..observe.masks import resize_masks, thick_residual
 from ..render.silhouette import SilhouetteRenderer
 from .config import SamplerConfig
+from .limb_proposals import LimbProposer
 from .particles import ParticleSet
 from .sampler import Sampler
 
@@ -153,6 +154,9 @@ class Tracker:
         #: shape errors and thick mismatches of the last frames that it compares with
         self.retry = (Sampler(sampler.scaled(1.0, sampler.recover_std), space, parents, sigma)
                       if sampler.recovers else None)
+        #: limb candidates from the silhouettes that seed the second search (preset key ``proposals``)
+        self.proposer = (LimbProposer(sampler.proposals, model, space, self.fk, self.renderer)
+                         if self.retry is not None and sampler.proposals is not None else None)
         self._recent: deque[float] = deque(maxlen=sampler.recover_window)
         self._residuals: deque[int] = deque(maxlen=sampler.recover_window)
         self._previous_fg = None
@@ -293,7 +297,9 @@ class Tracker:
         search.  ``err``: the estimate's shape error e_s at full resolution.  Returns the
         frame's flags, the e_s of the estimate it keeps and that estimate's thick mismatch (None
         without the residual test).  The residual test costs one render (two where the second
-        search fits better), the second search the evaluations of a frame."""
+        search fits better), the second search the evaluations of a frame.  With the preset's
+        ``proposals`` (:mod:`.limb_proposals`) the second search starts from the set with limbs
+        found in the silhouettes copied into some particles (flag ``proposed``)."""
         cfg = self.sampler.config
         if self.retry is None:
             return [], err, None
@@ -307,7 +313,12 @@ class Tracker:
         flags = []
         if poor:
             flags = ["retried"]
-            again = self.retry.step(self.particles, score, gen)
+            start = self.particles
+            if self.proposer is not None:
+                start, moved = self.proposer.inject(start, self.last, err, obs, score, gen)
+                if moved:
+                    flags.append("proposed")
+            again = self.retry.step(start, score, gen)
             x = self.retry.estimate(again)
             err_again = int(self.score(x[None], obs)[0])
             if err_again < err:

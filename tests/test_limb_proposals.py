@@ -1,0 +1,185 @@
+"""Limb proposals from the silhouettes (preset key ``proposals``, :mod:`torchmocap.track.limb_proposals`)."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from torchmocap.cameras.camera import CameraRig
+from torchmocap.errors import FormatError, InputError
+from torchmocap.io.scene import read_scene
+from torchmocap.sim.motion import Motion, builtin_motion
+from torchmocap.sim.scene import SceneOptions, write_scene
+from torchmocap.track.config import load_sampler
+from torchmocap.track.limb_proposals import limb_of, point_scores
+from torchmocap.track.tracker import FrameScore, Tracker
+
+
+@pytest.fixture(scope="module")
+def space(spaces):
+    return spaces["tracking"]
+
+
+@pytest.fixture(scope="module")
+def cameras(tmp_path_factory, model):
+    """The 3 circle cameras of a synthetic scene at 384x288."""
+    root = tmp_path_factory.mktemp("scene") / "s"
+    motion = Motion(builtin_motion(model, 2), model.lengths, 25.0, "built-in").restricted("tracking")
+    write_scene(root, motion, SceneOptions(), sheet=False, progress=False)
+    sc = read_scene(root)
+    return sc.cameras, sc.poses[0]
+
+
+def _preset(tmp_path, space, key: str):
+    path = tmp_path / "p.yaml"
+    path.write_text("partitions: {b: ['*'], up: ['OAL.rn', 'OAL.rb'], low: ['UAL.*'], spine: ['LS.*']}\n"
+                    "presets:\n  one:\n    recover: {ratio: 1.3}\n"
+                    f"    {key}\n    stages:\n      - {{params: [b], layers: 1, particles: 20}}\n")
+    return load_sampler("one", space, path)
+
+
+def test_the_default_proposes_all_four_limbs_and_bad_settings_are_named(tmp_path, model, space):
+    cfg = load_sampler("bihs_robust", space).proposals
+    names = [[tuple(space.names[i] for i in g) for g in limb] for limb in cfg.limbs]
+    assert names[0] == [("SBL.rn", "SBL.rb", "OAL.rn", "OAL.rb"), ("OAL.rt", "UAL.rt", "UAL.rn")]
+    assert names[2] == [("OSL.rn", "OSL.rb"), ("OSL.rt", "USL.rt", "USL.rn", "FUL.rb")]
+    assert (cfg.draws, cfg.keep, cfg.lower_draws, cfg.render, cfg.share, cfg.evaluations) == (3000, 30, 150, 64, 0.3, 256)
+    assert load_sampler("bihs", space).proposals is None
+    assert "limb proposals" in load_sampler("bihs_robust", space).summary()
+    parts = list(model.tables.part_names)
+    arm = limb_of(model, space, *cfg.limbs[0])
+    assert [parts[j] for j in arm.chain] == ["OAL", "UAL", "HAL", "FIL"]
+    assert not {"SBL", "OAL", "UAL", "HAL", "FIL"} & {parts[j] for j in arm.rest} and len(arm.rest) == 23
+    leg = limb_of(model, space, *cfg.limbs[3])
+    assert [parts[j] for j in leg.chain] == ["OSR", "USR", "FUR", "FBR"] and len(leg.rest) == 24
+    with pytest.raises(InputError, match="not a rotation of a body part"):
+        limb_of(model, space, (space.names.index("LS.qt"),), cfg.limbs[0][1])
+    with pytest.raises(InputError, match="not below"):
+        limb_of(model, space, cfg.limbs[0][0], cfg.limbs[2][1])
+    got = _preset(tmp_path, space, "proposals: {limbs: [[up, low]], draws: 100, keep: 10, lower_draws: 5, "
+                                   "render: 8, share: 0.5}").proposals
+    assert (got.draws, got.keep, got.lower_draws, got.render, got.share) == (100, 10, 5, 8, 0.5)
+    for key, msg in [("proposals: {limbs: [[up, arms]]}", r"proposals\.limbs\[0\].*unknown partition"),
+                     ("proposals: {limbs: [up, low]}", r"proposals\.limbs.*\[upper, lower\]"),
+                     ("proposals: {limbs: [[up, up]]}", r"proposals\.limbs\[0\].*share parameters"),
+                     ("proposals: {limbs: [[up, low]], draws: 0}", r"proposals\.draws.*positive integer"),
+                     ("proposals: {limbs: [[up, low]], draws: 5, keep: 10}", r"proposals\.keep.*exceed"),
+                     ("proposals: {limbs: [[up, low]], keep: 2, lower_draws: 3}", r"proposals\.render.*exceed"),
+                     ("proposals: {limbs: [[up, low]], share: 0}", r"proposals\.share.*\(0, 1\]"),
+                     ("proposals: {limbs: [[up, low]], tries: 3}", r"proposals.*mapping with the key limbs")]:
+        with pytest.raises(FormatError, match=msg):
+            _preset(tmp_path, space, key)
+    path = tmp_path / "q.yaml"
+    path.write_text("partitions: {b: ['*'], up: ['OAL.rn'], low: ['UAL.*']}\npresets:\n  one:\n"
+                    "    proposals: {limbs: [[up, low]]}\n    stages:\n      - {params: [b], layers: 1, particles: 20}\n")
+    with pytest.raises(FormatError, match=r"proposals.*need recover"):
+        load_sampler("one", space, path)
+
+
+def test_point_scores_match_projecting_each_point_with_opencv(cameras):
+    """The map value at the nearest pixel of each point's projection, summed over cameras and
+    points; points outside the image add nothing."""
+    cams = cameras[0]
+    rig = CameraRig(cams)
+    g = torch.Generator().manual_seed(0)
+    W, H = cams[0].size
+    maps = torch.randint(0, 3, (len(cams), H, W), generator=g, dtype=torch.int8)
+    points = torch.rand(7, 5, 3, generator=g, dtype=torch.float64) * torch.tensor([4.0, 4.0, 2.0]) - torch.tensor([2.0, 2.0, 0])
+    want = np.zeros(7)
+    for c, cam in enumerate(cams):
+        uv = cv2.projectPoints(points.reshape(-1, 3).numpy(), cam.rvec, cam.t, cam.K, cam.dist)[0].reshape(7, 5, 2)
+        for n in range(7):
+            for p in range(5):
+                u, v = (int(np.floor(a + 0.5)) for a in uv[n, p])
+                if 0 <= u < W and 0 <= v < H:
+                    want[n] += int(maps[c, v, u])
+    assert np.array_equal(point_scores(rig, maps, points).numpy(), want)
+    assert (want > 0).any()
+
+
+def _lost_arm(model, space, cams, template):
+    """A truth pose whose left arm stands away from the body, an estimate with that arm
+    elsewhere (elbow >= 25 cm off), and the tracker of the default preset."""
+    tr = Tracker(cams, model, space, load_sampler("bihs_robust", space), 25.0, template, seed=0)
+    parts = list(model.tables.part_names)
+    arm = [space.names.index(n) for n in ("SBL.rn", "SBL.rb", "OAL.rn", "OAL.rb", "OAL.rt", "UAL.rt", "UAL.rn")]
+    chain = [parts.index(p) for p in ("UAL", "HAL", "FIL")]
+    base = space.clamp(space.from_full(template[None]))[0]
+    g = torch.Generator().manual_seed(3)
+    lo, hi = space.lower[arm], space.upper[arm]
+
+    def draw():
+        x = base.clone()
+        x[arm] = lo + (hi - lo) * torch.rand(len(arm), generator=g, dtype=torch.float64)
+        return x
+
+    chest = parts.index("BRK")
+    while True:
+        truth = draw()
+        j = tr.fk(truth[None]).translations[0]
+        if float((j[parts.index("HAL")] - j[chest]).norm()) > 0.45:
+            break
+    while True:
+        lost = draw()
+        if float((tr.fk(lost[None]).translations[0][chain[0]] - j[chain[0]]).norm()) > 0.25:
+            break
+    masks = tr.renderer.render(tr.fk(truth[None]))[0].numpy()
+    fg = [masks[c, :h, :w] for c, (w, h) in enumerate(tr.renderer.sizes)]
+    return tr, truth, lost, fg, chain
+
+
+def test_a_lost_arm_is_found_in_the_silhouettes(model, space, cameras):
+    """From an estimate whose left arm is elsewhere, the proposals of that arm rank a candidate
+    near the true arm (every joint within 5 cm) among the rendered ones, it fits better than
+    the estimate, and a share of the particles takes it; the other limbs, already right, find
+    nothing better and stay."""
+    tr, truth, lost, fg, chain = _lost_arm(model, space, *cameras)
+    obs = tr.renderer.observe(fg)
+    err = float(tr.score(lost[None], obs)[0])
+    jt = tr.fk(truth[None]).translations[0][chain]
+    cand = tr.proposer.candidates(tr.proposer.limbs[0], lost, obs, torch.Generator().manual_seed(0))
+    off = (tr.fk(cand).translations[:, chain] - jt).norm(dim=-1).max(1).values
+    assert len(cand) == 64 and float(off.min()) < 0.05
+    from torchmocap.track.particles import ParticleSet
+    start = ParticleSet.uniform(lost[None].repeat(400, 1))
+    start = ParticleSet(start.x, tr.score(start.x, obs), start.log_w)
+    score = FrameScore(tr, obs)
+    out, moved = tr.proposer.inject(start, lost, err, obs, score, torch.Generator().manual_seed(0))
+    changed = (out.x != lost).any(1)
+    assert moved == 1 and score.evaluations == 4 * 64 + int(changed.sum())       # candidates, then the changed
+    assert 0.2 < float(changed.double().mean()) < 0.4
+    new = out.x[changed]
+    assert torch.equal(out.errors[changed], tr.score(new, obs)) and bool((out.errors[changed] < err).all())
+    assert torch.equal(out.errors[~changed], start.errors[~changed])
+    off = (tr.fk(new).translations[:, chain] - jt).norm(dim=-1).max(1).values
+    assert float(off.max()) < 0.1
+    arm = [space.names.index(n) for n in ("SBL.rn", "SBL.rb", "OAL.rn", "OAL.rb", "OAL.rt", "UAL.rt", "UAL.rn")]
+    others = [i for i in range(space.dim) if i not in arm]
+    assert torch.equal(out.x[:, others], lost[None, others].expand(400, -1))
+
+
+def test_the_second_search_of_a_frame_with_a_lost_arm_starts_from_the_proposals(model, space, cameras):
+    """In the tracker: the lost arm leaves a thick mismatch, the frame is searched again, the
+    proposals seed that search (flag ``proposed``; 256 renders and the changed particles'
+    more than the search without them) and the kept estimate has the arm back; without
+    proposals the same search ends further from it."""
+    tr, truth, lost, fg, chain = _lost_arm(model, space, *cameras)
+    jt = tr.fk(truth[None]).translations[0][chain]
+    obs = tr.renderer.observe(fg)
+    n_fg = int(obs.n_foreground.sum())
+    results = {}
+    for proposals in (True, False):
+        if not proposals:
+            tr.proposer = None
+        from torchmocap.track.particles import ParticleSet
+        x = lost[None].repeat(50, 1)
+        tr.particles, tr.last = ParticleSet(x, tr.score(x, obs), ParticleSet.uniform(x).log_w), lost.clone()
+        err = int(tr.score(lost[None], obs)[0])
+        score = FrameScore(tr, obs)
+        flags, kept, _ = tr._recover(obs, n_fg, err, score, torch.Generator().manual_seed(1))
+        off = float((tr.fk(tr.last[None]).translations[0][chain] - jt).norm(dim=-1).max())
+        results[proposals] = (flags, kept, off, score.evaluations)
+    (flags, kept, off, n), (flags0, kept0, off0, n0) = results[True], results[False]
+    assert flags == ["retried", "proposed", "recovered"] and off < 0.05 and kept < kept0
+    assert "proposed" not in flags0 and off0 > 0.05 and n0 + 256 < n < n0 + 256 + 50

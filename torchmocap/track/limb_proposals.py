@@ -1,0 +1,192 @@
+"""Limb proposals from the silhouettes (ours, not the thesis's; preset key ``proposals``).
+
+A limb lost by the tracker (an arm left behind by a fast swing) sits far outside the motion
+model's reach, and the shape error has a narrow basin around the true limb: a limb a few
+pixels wide scores nothing until it overlaps its own silhouette.  Local search does not find
+it again; the silhouettes, though, show where it is.  For every limb of the preset:
+
+1. the upper segment's parameters (an upper arm's swing with the shoulder blade, a thigh's)
+   are drawn uniformly within the joint limits, the rest of the body held at the estimate, and
+   each draw is scored by where its axis (points at 1/4 .. 4/4 of the segment) projects: +1 per
+   camera and point on the foreground, +1 more where that foreground is not already covered by
+   the rest of the body (a ``point score``, no rendering);
+2. the best draws keep their upper segment and draw the lower parameters (the upper torsion,
+   the forearm or shank and foot), scored the same way on the lower and end segments;
+3. the best combined candidates are rendered with the whole body; the best of them, where it
+   fits better than the estimate, is copied into a share of the particles (its limb's
+   parameters only) before the second search of the frame (``recover``) starts.
+
+Points are part origins of the body model: a limb's chain is the deepest part its upper
+parameters rotate (``OAL``, ``OSL``) and the three parts below it (``UAL``, ``HAL``, ``FIL``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..body.kinematics import BodyModel
+from ..body.kinematics_fast import FastKinematics
+from ..body.pose import PoseSpace
+from ..cameras.camera import CameraRig
+from ..errors import InputError
+from ..observe.masks import ForegroundObservation
+from ..render.silhouette import SilhouetteRenderer
+from .config import ProposalConfig
+from .particles import ParticleSet
+
+#: where along a segment its axis points lie (fractions from its first joint)
+AXIS_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+
+
+@dataclass(frozen=True)
+class Limb:
+    """One limb of the proposals: reduced indices ``upper``, ``lower`` of its two parameter
+    groups, part indices ``chain`` (4: the upper segment's part, the lower segment's, the end
+    segment's, the tip) whose origins span its axis, and ``rest``: the parts outside the limb."""
+
+    upper: tuple[int, ...]
+    lower: tuple[int, ...]
+    chain: tuple[int, int, int, int]
+    rest: tuple[int, ...]
+
+
+def limb_of(model: BodyModel, space: PoseSpace, upper: tuple[int, ...], lower: tuple[int, ...]) -> Limb:
+    """The :class:`Limb` of two groups of reduced parameters; raises :class:`InputError` where
+    they are not the rotations of a chain of parts that ends in three single children."""
+    names = list(model.tables.part_names)
+    parents = model.parents.tolist()
+
+    def depth(j: int) -> int:
+        return 0 if parents[j] < 0 else 1 + depth(parents[j])
+
+    parts = []
+    for i in upper + lower:
+        part = space.names[i].split(".")[0]
+        if part not in names:
+            raise InputError(f"limb proposals: {space.names[i]} is not a rotation of a body part")
+        parts.append(names.index(part))
+    top = min((names.index(space.names[i].split(".")[0]) for i in upper), key=depth)
+    chain = [max((names.index(space.names[i].split(".")[0]) for i in upper), key=depth)]
+    for _ in range(3):
+        kids = [j for j, p in enumerate(parents) if p == chain[-1]]
+        if len(kids) != 1:
+            raise InputError(f"limb proposals: part {names[chain[-1]]} must have exactly one child, "
+                             f"it has {len(kids)}")
+        chain.append(kids[0])
+
+    def below(j: int, root: int) -> bool:
+        while j >= 0:
+            if j == root:
+                return True
+            j = parents[j]
+        return False
+
+    outside = [j for j in parts if not below(j, top)]
+    if outside:
+        raise InputError(f"limb proposals: {', '.join(names[j] for j in outside)} is not below {names[top]}")
+    rest = tuple(j for j in range(len(names)) if not below(j, top))
+    return Limb(tuple(upper), tuple(lower), tuple(chain), rest)
+
+
+def axis_points(joints: torch.Tensor, a: int, b: int) -> torch.Tensor:
+    """``(N, 4, 3)`` points at :data:`AXIS_FRACTIONS` of the way from part origin ``a`` to ``b``
+    of ``joints (N, J, 3)``."""
+    f = torch.tensor(AXIS_FRACTIONS, dtype=joints.dtype)
+    return joints[:, a, None] + f[None, :, None] * (joints[:, b] - joints[:, a])[:, None]
+
+
+def point_scores(rig: CameraRig, maps: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """``(N,)`` sums over cameras and points of ``maps (C, H_max, W_max)`` (per-pixel values,
+    zero padded) at the nearest pixels of the projections of ``points (N, P, 3)``; points
+    outside an image or behind its camera add 0."""
+    uv, z = rig.project(points, return_depth=True)              # (N, C, P, 2), (N, C, P)
+    uv = torch.round(uv).long()
+    u, v = uv[..., 0], uv[..., 1]
+    sizes = rig.sizes
+    ok = (z > 0) & (u >= 0) & (v >= 0) & (u < sizes[None, :, None, 0]) & (v < sizes[None, :, None, 1])
+    c = torch.arange(maps.shape[0])[None, :, None].expand_as(u)
+    val = maps[c, v.clamp(0, maps.shape[1] - 1), u.clamp(0, maps.shape[2] - 1)]
+    return (val * ok).sum((1, 2)).double()
+
+
+class LimbProposer:
+    """Limb candidates for the second search of a frame (see the module docstring).
+
+    Args:
+        config: the preset's ``proposals`` (:class:`~.config.ProposalConfig`).
+        model, space: the tracking body and d.o.f. set; fk: their kinematics.
+        renderer: the full-resolution silhouette renderer of the tracker.
+    """
+
+    def __init__(self, config: ProposalConfig, model: BodyModel, space: PoseSpace, fk: FastKinematics,
+                 renderer: SilhouetteRenderer):
+        self.config = config
+        self.space = space
+        self.fk = fk
+        self.renderer = renderer
+        self.rig = CameraRig(renderer.cameras)
+        self.limbs = [limb_of(model, space, up, low) for up, low in config.limbs]
+
+    def maps(self, limb: Limb, estimate: torch.Tensor, obs: ForegroundObservation) -> torch.Tensor:
+        """``(C, H_max, W_max)`` int8: 1 on the foreground, 2 on foreground that the rest of
+        the body at ``estimate (D,)`` leaves uncovered, 0 elsewhere."""
+        rest = self.renderer.render(self.fk(estimate[None]), limb.rest)[0].numpy()
+        out = np.zeros(rest.shape, np.int8)
+        for c, f in enumerate(obs.foreground):
+            f = np.asarray(f, bool)
+            h, w = f.shape
+            out[c, :h, :w] = f.astype(np.int8) + (f & ~rest[c, :h, :w])
+        return torch.from_numpy(out)
+
+    def candidates(self, limb: Limb, estimate: torch.Tensor, obs: ForegroundObservation,
+                   generator: torch.Generator) -> torch.Tensor:
+        """``(render, D)`` candidate poses: ``estimate (D,)`` with the limb's parameters drawn
+        and ranked by their point scores, best first (steps 1-2 of the module docstring)."""
+        cfg, sp = self.config, self.space
+        maps = self.maps(limb, estimate, obs)
+        a, b, c, d = limb.chain
+        lo, hi = sp.lower, sp.upper
+
+        def draw(x: torch.Tensor, cols: tuple[int, ...]) -> torch.Tensor:
+            k = torch.tensor(cols)
+            x[:, k] = lo[k] + (hi[k] - lo[k]) * torch.rand(len(x), len(k), generator=generator, dtype=torch.float64)
+            return x
+
+        xa = draw(estimate[None].repeat(cfg.draws, 1), limb.upper)
+        sa = point_scores(self.rig, maps, axis_points(self.fk(xa).translations, a, b))
+        keep = torch.argsort(sa, descending=True, stable=True)[:cfg.keep]
+        xb = draw(xa[keep].repeat_interleave(cfg.lower_draws, 0), limb.lower)
+        j = self.fk(xb).translations
+        lower = torch.cat([axis_points(j, b, c), axis_points(j, c, d)[:, 1::2]], 1)
+        sb = sa[keep].repeat_interleave(cfg.lower_draws) + point_scores(self.rig, maps, lower)
+        return xb[torch.argsort(sb, descending=True, stable=True)[:cfg.render]]
+
+    def inject(self, particles: ParticleSet, estimate: torch.Tensor, error: float, obs: ForegroundObservation,
+               score, generator: torch.Generator) -> tuple[ParticleSet, int]:
+        """``particles`` with, for every limb whose best rendered candidate fits better than
+        ``estimate (D,)`` (shape error ``error`` at full resolution), that candidate's limb
+        parameters copied into each particle with probability ``share``, those particles scored
+        again with ``score`` (the frame's :class:`~.tracker.FrameScore`, which also counts the
+        candidates' renders) so that the search's elitism can keep the best of them; and the
+        number of limbs that were copied."""
+        better = []
+        for limb in self.limbs:
+            cand = self.candidates(limb, estimate, obs, generator)
+            errors = self.renderer.score_poses(cand, self.fk, obs).total.double()
+            score.count(len(cand))
+            k = int(torch.argmin(errors))
+            if float(errors[k]) < error:
+                better.append((torch.tensor(limb.upper + limb.lower), cand[k]))
+        if not better:
+            return particles, 0
+        x = particles.x.clone()
+        changed = torch.zeros(len(x), dtype=torch.bool)
+        for cols, pose in better:
+            rows = torch.rand(len(x), generator=generator, dtype=torch.float64) < self.config.share
+            x[rows.nonzero()[:, 0, None], cols[None, :]] = pose[cols][None, :]
+            changed |= rows
+        errors = particles.errors.clone()
+        errors[changed] = score(x[changed], None)
+        return ParticleSet(x, errors, particles.log_w), len(better)
