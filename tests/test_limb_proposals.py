@@ -152,6 +152,20 @@ def test_a_lost_arm_is_found_in_the_silhouettes(model, space, cameras):
     new = out.x[changed]
     assert torch.equal(out.errors[changed], tr.score(new, obs)) and bool((out.errors[changed] < err).all())
     assert torch.equal(out.errors[~changed], start.errors[~changed])
+
+    class Relative(FrameScore):                 # errors relative to their batch, as with colour
+        def __init__(self, *args):
+            super().__init__(*args)
+            self.batch_relative, self.calls = True, []
+
+        def __call__(self, x, parts, params=None):
+            self.calls.append((len(x), parts, params))
+            return super().__call__(x, parts, params)
+
+    rel = Relative(tr, obs)
+    out2, _ = tr.proposer.inject(start, lost, err, obs, rel, torch.Generator().manual_seed(0))
+    assert torch.equal(out2.x, out.x) and rel.calls == [(400, None, ())]       # all of them, by shape
+    assert torch.equal(out2.errors, tr.score(out.x, obs))
     off = (tr.fk(new).translations[:, chain] - jt).norm(dim=-1).max(1).values
     assert float(off.max()) < 0.1
     arm = [space.names.index(n) for n in ("SBL.rn", "SBL.rb", "OAL.rn", "OAL.rb", "OAL.rt", "UAL.rt", "UAL.rn")]

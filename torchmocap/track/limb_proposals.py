@@ -169,8 +169,9 @@ class LimbProposer:
         ``estimate (D,)`` (shape error ``error`` at full resolution), that candidate's limb
         parameters copied into each particle with probability ``share``, those particles scored
         again with ``score`` (the frame's :class:`~.tracker.FrameScore`, which also counts the
-        candidates' renders) so that the search's elitism can keep the best of them; and the
-        number of limbs that were copied."""
+        candidates' renders) so that the search's elitism can keep the best of them (with a
+        batch-relative score, the colour term, every particle is scored again by shape, as
+        merged branches are); and the number of limbs that were copied."""
         better = []
         for limb in self.limbs:
             cand = self.candidates(limb, estimate, obs, generator)
@@ -187,6 +188,9 @@ class LimbProposer:
             rows = torch.rand(len(x), generator=generator, dtype=torch.float64) < self.config.share
             x[rows.nonzero()[:, 0, None], cols[None, :]] = pose[cols][None, :]
             changed |= rows
-        errors = particles.errors.clone()
-        errors[changed] = score(x[changed], None)
+        if getattr(score, "batch_relative", False):
+            errors = score(x, None, ())      # errors relative to their batch do not compare: all, by shape
+        else:
+            errors = particles.errors.clone()
+            errors[changed] = score(x[changed], None)
         return ParticleSet(x, errors, particles.log_w), len(better)
