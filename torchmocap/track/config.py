@@ -175,7 +175,8 @@ class SamplerConfig:
         if self.proposals is not None:
             p = self.proposals
             lines.append(f"  limb proposals in the second search: {len(p.limbs)} limbs, {p.draws} upper x "
-                         f"{p.keep} kept x {p.lower_draws} lower draws, {p.render} rendered, share {p.share:g}")
+                         f"{p.keep} kept x {p.lower_draws} lower draws, {p.render} rendered per limb "
+                         f"({p.evaluations} per searched frame), share {p.share:g}")
         if self.sigma_scale:
             factors = sorted({f for _, f in self.sigma_scale})
             lines.append(f"  motion model: the sigma of {len(self.sigma_scale)} parameters times "
