@@ -248,8 +248,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="sampler preset of configs/tracking/samplers.yaml: sir, apf, apf_vsd, apf_csd, "
                    "ps, ihs, bihs, bihs_swivel, bihs_robust (bihs with swivel jumps, a final pass over the "
                    "whole state, twice the motion model's sigma for the spine and neck, and a second "
-                   "search of poorly fitting frames, flagged retried/recovered in stats.csv), bihs_thesis, "
-                   "bihs_adaptive, bihs_fast (default: %(default)s)")
+                   "search of poorly fitting frames that starts from limbs found in the silhouettes, "
+                   "flagged retried/proposed/recovered in stats.csv; on real footage bihs does better), "
+                   "bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s)")
     t.add_argument("--presets-file", help="another presets YAML file (same format)")
     t.add_argument("--dof-set", default="tracking", help="d.o.f. set to track (default: %(default)s)")
     t.add_argument("--init", default="dataset",

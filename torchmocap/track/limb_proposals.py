@@ -57,36 +57,28 @@ def limb_of(model: BodyModel, space: PoseSpace, upper: tuple[int, ...], lower: t
     they are not the rotations of a chain of parts that ends in three single children."""
     names = list(model.tables.part_names)
     parents = model.parents.tolist()
+    subtree = model.descendants
 
-    def depth(j: int) -> int:
-        return 0 if parents[j] < 0 else 1 + depth(parents[j])
-
-    parts = []
-    for i in upper + lower:
-        part = space.names[i].split(".")[0]
-        if part not in names:
+    def part(i: int) -> int:
+        moved = space.parts_of([i])
+        if len(moved) != 1:                    # coupled spine parameters move several parts
             raise InputError(f"limb proposals: {space.names[i]} is not a rotation of a body part")
-        parts.append(names.index(part))
-    top = min((names.index(space.names[i].split(".")[0]) for i in upper), key=depth)
-    chain = [max((names.index(space.names[i].split(".")[0]) for i in upper), key=depth)]
+        return moved[0]
+
+    parts = [part(i) for i in upper + lower]
+    ups = parts[:len(upper)]
+    top = max(ups, key=lambda j: len(subtree[j]))          # the limb's root (shoulder blade, thigh)
+    chain = [min(ups, key=lambda j: len(subtree[j]))]      # the upper segment (upper arm, thigh)
     for _ in range(3):
         kids = [j for j, p in enumerate(parents) if p == chain[-1]]
         if len(kids) != 1:
             raise InputError(f"limb proposals: part {names[chain[-1]]} must have exactly one child, "
                              f"it has {len(kids)}")
         chain.append(kids[0])
-
-    def below(j: int, root: int) -> bool:
-        while j >= 0:
-            if j == root:
-                return True
-            j = parents[j]
-        return False
-
-    outside = [j for j in parts if not below(j, top)]
+    outside = [j for j in parts if j not in subtree[top]]
     if outside:
         raise InputError(f"limb proposals: {', '.join(names[j] for j in outside)} is not below {names[top]}")
-    rest = tuple(j for j in range(len(names)) if not below(j, top))
+    rest = tuple(j for j in range(len(names)) if j not in subtree[top])
     return Limb(tuple(upper), tuple(lower), tuple(chain), rest)
 
 
