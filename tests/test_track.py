@@ -295,7 +295,11 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert (polish.params, polish.layers, polish.particles, polish.std) == (tuple(range(space.dim)), 3, 300, 0.3)
     assert robust.jump_pairs == load_sampler("bihs_swivel", space).jump_pairs
     assert (robust.recover_ratio, robust.recover_window, robust.recover_std) == (1.3, 50, 2.0)
-    assert (robust.recover_residual, robust.recover_width) == (40, 5)
+    assert (robust.recover_residual, robust.recover_width, robust.recover_refine) == (40, 5, 0)
+    from dataclasses import replace
+    refine = load_sampler("bihs_refine", space)          # bihs_robust, refined after the second search
+    assert replace(refine, name=robust.name, description=robust.description, recover_refine=0) == robust
+    assert refine.recover_refine == 1 and "refined by up to 1 more run" in refine.summary()
     for recover, msg in [("{ratio: 0.5}", r"recover\.ratio.*0 \(off\) or >= 1"),
                          ("{ratio: 1.5, window: 0}", r"recover\.window.*positive"),
                          ("{ratio: 1.5, std: -1}", r"recover\.std.*positive"),
@@ -304,12 +308,14 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
             _one_stage_preset(tmp_path, space, "recover: " + recover)
     for recover, msg in [("{residual: -1}", r"recover\.residual.*area in pixels"),
                          ("{residual: 2.5}", r"recover\.residual.*area in pixels"),
-                         ("{residual: 40, width: 1}", r"recover\.width.*thickness")]:
+                         ("{residual: 40, width: 1}", r"recover\.width.*thickness"),
+                         ("{residual: 40, refine: -1}", r"recover\.refine.*number of runs"),
+                         ("{residual: 40, refine: 0.5}", r"recover\.refine.*number of runs")]:
         with pytest.raises(FormatError, match=msg):
             _one_stage_preset(tmp_path, space, "recover: " + recover)
     cfg = _one_stage_preset(tmp_path, space, "recover: {ratio: 1.3, window: 20, std: 3}")
     assert (cfg.recover_ratio, cfg.recover_window, cfg.recover_std) == (1.3, 20, 3.0)
-    assert (cfg.recover_residual, cfg.recover_width) == (0, 5) and cfg.recovers
+    assert (cfg.recover_residual, cfg.recover_width, cfg.recover_refine) == (0, 5, 0) and cfg.recovers
     assert "recovery" in cfg.summary()
     cfg = _one_stage_preset(tmp_path, space, "recover: {residual: 30, width: 7}")
     assert (cfg.recover_ratio, cfg.recover_residual, cfg.recover_width) == (0, 30, 7) and cfg.recovers
@@ -382,6 +388,40 @@ def test_a_poorly_fitting_frame_is_searched_again_and_keeps_the_better_fit(scene
                                              torch.Generator().manual_seed(0))
         assert ("retried" in flags) == retried and residual is None, factor      # no residual test here
         assert kept == int(rec.score(rec.last[None], obs)[0]) and (kept < e_s) == ("recovered" in flags)
+
+
+def test_a_frame_searched_again_is_refined_while_further_runs_fit_better(scene, model, space):
+    """``recover.refine: n``: after the second search the sampler runs again from the better
+    set, at most n times, each run kept only where it fits better (flag ``refined``) and the
+    refinement stopped at the first that does not.  The second search draws the same random
+    numbers as without refinement, so the frame never fits worse than it would without it; a
+    poor frame costs 2 + (runs made) frames' evaluations."""
+    from dataclasses import replace
+    sc = read_scene(scene)
+    base = load_sampler("bihs_fast", space).scaled(0.3)
+    plain_cfg = replace(base, recover_ratio=1.5, recover_window=10, recover_std=2.0)
+    x0 = space.from_full(sc.poses[:1])[0]
+    plain, refining = (Tracker(sc.cameras, model, space, c, sc.fps, sc.poses[0], seed=0)
+                       for c in (plain_cfg, replace(plain_cfg, recover_refine=2)))
+    for tr in (plain, refining):
+        tr.start(x0)
+        for t in range(5):
+            tr.track(t, sc.foreground(t))
+    assert torch.equal(plain.last, refining.last)              # nothing was searched again yet
+    seen = set()
+    for t in (5, 6, 7):
+        for tr in (plain, refining):
+            tr._recent.extend([tr._recent[-1] / 100] * 10)     # the last frames fitted 100x better
+        a, b = plain.track(t, sc.foreground(t)), refining.track(t, sc.foreground(t))
+        assert "retried" in a.flags and "retried" in b.flags and "refined" not in a.flags
+        assert b.shape_error <= a.shape_error
+        runs = 2 if "refined" in b.flags else 1              # the first run that fails to improve ends it
+        assert b.evaluations == a.evaluations + runs * base.evaluations
+        assert ("refined" in b.flags) == (b.shape_error < a.shape_error)
+        assert ("refined" in b.flags) or torch.equal(a.reduced, b.reduced)
+        seen.add("refined" in b.flags)
+        plain.particles, plain.last = refining.particles, refining.last      # go on from the same set
+    assert True in seen                  # the refinement improved some frame
 
 
 def _track_with_blob(tr, sc, times, blob_from):

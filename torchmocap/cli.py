@@ -250,7 +250,9 @@ def _parser() -> argparse.ArgumentParser:
                    "whole state, twice the motion model's sigma for the spine and neck, and a second "
                    "search of poorly fitting frames that starts from limbs found in the silhouettes, "
                    "flagged retried/proposed/recovered in stats.csv; on real footage bihs does better), "
-                   "bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s)")
+                   "bihs_refine (bihs_robust with one more run on each frame searched again, flagged "
+                   "refined: lower mean errors at up to a third more evaluations), bihs_thesis, bihs_adaptive, "
+                   "bihs_fast (default: %(default)s)")
     t.add_argument("--presets-file", help="another presets YAML file (same format)")
     t.add_argument("--dof-set", default="tracking", help="d.o.f. set to track (default: %(default)s)")
     t.add_argument("--init", default="dataset",

@@ -42,7 +42,11 @@
 #     model outside the foreground, opened by a width px disc: the outline's thin seams of a
 #     good fit vanish, a lost limb stays - more than A pixels larger than the smallest such
 #     mismatch of the last w uninformed frames (what every frame leaves: nothing on clean
-#     masks, shadows or a ghost of the subject on real footage); in pixels of the images
+#     masks, shadows or a ghost of the subject on real footage); in pixels of the images;
+#     `refine: n` (default 0) then runs the whole strategy up to n more times on such a frame,
+#     at its own diffusion from the better set, each run kept while it fits better (stats.csv
+#     flag: refined): a fast frame's search stops short of the fit, and the frames after it
+#     start from there
 #   proposals: {limbs: [[upper, lower], ...], draws: n, keep: k, lower_draws: m, render: r,
 #     share: q}  limb proposals from the silhouettes for the second search (ours, needs
 #     `recover`): per limb, n draws of the `upper` partition's parameters within the joint
@@ -160,7 +164,7 @@ presets:
       - *legs
       - *arms
 
-  bihs_robust:
+  bihs_robust: &robust
     description: the default of `torchmocap track` - bihs with the swivel jumps of bihs_swivel, a
       final pass over the whole state (an APF of 3 layers x 300 particles from 0.3 sigma, which
       refines torso and limbs together after the partitioned stages fixed them one by one), and
@@ -183,6 +187,14 @@ presets:
       - *legs
       - *arms
       - {params: all, layers: 3, particles: 300, std: 0.3}
+
+  bihs_refine:
+    <<: *robust
+    description: bihs_robust with every frame it searches again refined by one more run of the
+      whole strategy at its own diffusion, kept where it fits better (recover.refine); lower
+      mean joint errors than bihs_robust on the CMU sessions and kicks at up to a third more
+      evaluations per frame, but no fewer frames over 100 mm (see the README)
+    recover: {ratio: 1.3, window: 50, std: 2.0, residual: 40, width: 5, refine: 1}
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41

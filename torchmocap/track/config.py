@@ -108,6 +108,9 @@ class SamplerConfig:
     #: uninformed frames' (0: never; :func:`~..observe.masks.thick_residual`)
     recover_residual: int = 0
     recover_width: int = 5
+    #: after that second search, the strategy at its own diffusion runs up to ``recover_refine``
+    #: more times on the frame from the better set, each kept while it fits better (``recover.refine``)
+    recover_refine: int = 0
     #: the motion model's sigma of some parameters times a factor (preset key ``sigma``:
     #: {partition: factor}): (reduced index, factor) pairs, for every stage and every search
     sigma_scale: tuple[tuple[int, float], ...] = ()
@@ -170,8 +173,10 @@ class SamplerConfig:
             if self.recover_residual > 0:
                 why.append(f"leaving over {self.recover_residual} px more mismatch {self.recover_width} px thick "
                            f"than the least of the last {self.recover_window}")
+            refine = (f", then refined by up to {self.recover_refine} more run(s) of the strategy"
+                      if self.recover_refine else "")
             lines.append(f"  recovery: frames {' or '.join(why)} are searched again at {self.recover_std:g}x the "
-                         f"diffusion std")
+                         f"diffusion std{refine}")
         if self.proposals is not None:
             p = self.proposals
             lines.append(f"  limb proposals in the second search: {len(p.limbs)} limbs, {p.draws} upper x "
@@ -322,7 +327,7 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
     if not isinstance(size, (int, float)) or size < 0 or (fraction > 0 and size == 0):
         fail(f"the jump must be a positive angle in rad, got {size!r}", "jumps.size")
     recover = p.get("recover", {})
-    keys = ("ratio", "window", "std", "residual", "width")
+    keys = ("ratio", "window", "std", "residual", "width", "refine")
     if not isinstance(recover, dict) or set(recover) - set(keys):
         fail(f"recover must be a mapping with the keys {', '.join(keys)}", "recover")
     ratio, window, rstd = recover.get("ratio", 0.0), recover.get("window", 50), recover.get("std", 2.0)
@@ -337,6 +342,9 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
         fail(f"recover.residual must be an area in pixels (0: off), got {residual!r}", "recover.residual")
     if not isinstance(width, int) or isinstance(width, bool) or width < 2:
         fail(f"recover.width must be a thickness in pixels (>= 2), got {width!r}", "recover.width")
+    refine = recover.get("refine", 0)
+    if not isinstance(refine, int) or isinstance(refine, bool) or refine < 0:
+        fail(f"recover.refine must be a number of runs (0: off), got {refine!r}", "recover.refine")
     scale = p.get("sigma", {})
     if not isinstance(scale, dict):
         fail("sigma must be a mapping of partition names to factors (e.g. {spine: 2})", "sigma")
@@ -358,7 +366,7 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
                         elitist=bool(p.get("elitist", True)), jump_pairs=jump_pairs,
                         jump_fraction=float(fraction), jump_size=float(size), recover_ratio=float(ratio),
                         recover_window=int(window), recover_std=float(rstd), recover_residual=int(residual),
-                        recover_width=int(width), sigma_scale=tuple(sorted(sigma_scale.items())),
+                        recover_width=int(width), recover_refine=int(refine), sigma_scale=tuple(sorted(sigma_scale.items())),
                         proposals=proposals)
     if cfg.diffusion not in DIFFUSION:
         fail(f"diffusion must be one of {DIFFUSION}, got {cfg.diffusion!r}", "diffusion")

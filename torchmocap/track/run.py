@@ -143,7 +143,7 @@ def _atomic_json(path: Path, data: dict) -> None:
 #: options added since runs were first written, with the values that give the older behaviour
 LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0, "people": [], "complete_foreground": 0}
 #: sampler settings added since they were first recorded, at the values runs before them used
-LEGACY_SAMPLER_SETTINGS = {"sigma_scale": [], "proposals": None}
+LEGACY_SAMPLER_SETTINGS = {"sigma_scale": [], "proposals": None, "recover_refine": 0}
 #: options that only matter to runs with a motion model
 MOTION_OPTIONS = ("match_features", "match_radius", "joint_motion")
 

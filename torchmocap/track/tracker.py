@@ -49,7 +49,8 @@ class FrameResult:
     flags: e.g. ``"empty"`` (no foreground in any camera: the last pose is held),
     ``"empty_camera"`` (some camera saw no foreground), ``"retried"`` (the fit was poor, the
     frame was searched again: the preset's ``recover``), ``"recovered"`` (and the second search
-    fitted better).
+    fitted better), ``"refined"`` (and a further run of the sampler, ``recover.refine``, fitted
+    better still).
     mode: ``"uninformed"`` (the full sampler), ``"informed"`` (predictions of a motion graph,
     then the low-variance sampler) or ``"still"`` (no motion: the minimal sampler), thesis Alg 6.1.
     residual: the thick mismatch of the estimate (pixels, :func:`~..observe.masks.thick_residual`)
@@ -299,7 +300,10 @@ class Tracker:
         without the residual test).  The residual test costs one render (two where the second
         search fits better), the second search the evaluations of a frame.  With the preset's
         ``proposals`` (:mod:`.limb_proposals`) the second search starts from the set with limbs
-        found in the silhouettes copied into some particles (flag ``proposed``)."""
+        found in the silhouettes copied into some particles (flag ``proposed``); with
+        ``recover_refine`` the sampler then runs up to that many more times from the better set
+        at its own diffusion, each run kept while it fits better (flag ``refined``; the
+        evaluations of a frame each)."""
         cfg = self.sampler.config
         if self.retry is None:
             return [], err, None
@@ -324,7 +328,17 @@ class Tracker:
             if err_again < err:
                 self.particles, self.last, err = again, x, err_again
                 flags.append("recovered")
-                residual = None if residual is None else self._residual(obs)
+            for _ in range(cfg.recover_refine):
+                more = self.sampler.step(self.particles, score, gen)
+                x = self.sampler.estimate(more)
+                err_more = int(self.score(x[None], obs)[0])
+                if err_more >= err:
+                    break
+                self.particles, self.last, err = more, x, err_more
+                if "refined" not in flags:
+                    flags.append("refined")
+            if residual is not None and ("recovered" in flags or "refined" in flags):
+                residual = self._residual(obs)
         if residual is not None:
             self._residuals.append(residual)
         return flags, err, residual
