@@ -178,7 +178,7 @@ presets:
     estimate: mean
     jumps: {pairs: [[OAL.rt, UAL.rt], [OAR.rt, UAR.rt], [OSL.rt, USL.rt], [OSR.rt, USR.rt]],
             fraction: 0.1, size: 1.5708}
-    recover: {ratio: 1.3, window: 50, std: 2.0, residual: 40, width: 5}
+    recover: &robust_recover {ratio: 1.3, window: 50, std: 2.0, residual: 40, width: 5}
     sigma: {spine: 2, neck: 2}
     proposals: {limbs: [[upper_arm_L, forearm_L], [upper_arm_R, forearm_R], [thigh_L, shank_L],
                         [thigh_R, shank_R]]}
@@ -194,7 +194,7 @@ presets:
       whole strategy at its own diffusion, kept where it fits better (recover.refine); lower
       mean joint errors than bihs_robust on the CMU sessions and kicks at up to a third more
       evaluations per frame, but no fewer frames over 100 mm (see the README)
-    recover: {ratio: 1.3, window: 50, std: 2.0, residual: 40, width: 5, refine: 1}
+    recover: {<<: *robust_recover, refine: 1}
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41

@@ -322,26 +322,32 @@ class Tracker:
                 start, moved = self.proposer.inject(start, self.last, err, obs, score, gen)
                 if moved:
                     flags.append("proposed")
-            again = self.retry.step(start, score, gen)
-            x = self.retry.estimate(again)
-            err_again = int(self.score(x[None], obs)[0])
-            if err_again < err:
-                self.particles, self.last, err = again, x, err_again
-                flags.append("recovered")
-            for _ in range(cfg.recover_refine):
-                more = self.sampler.step(self.particles, score, gen)
-                x = self.sampler.estimate(more)
-                err_more = int(self.score(x[None], obs)[0])
-                if err_more >= err:
+            err, recovered = self._search(self.retry, start, score, gen, obs, err)
+            refined = 0
+            while refined < cfg.recover_refine:
+                err, kept = self._search(self.sampler, self.particles, score, gen, obs, err)
+                if not kept:
                     break
-                self.particles, self.last, err = more, x, err_more
-                if "refined" not in flags:
-                    flags.append("refined")
-            if residual is not None and ("recovered" in flags or "refined" in flags):
+                refined += 1
+            flags += ["recovered"] if recovered else []
+            flags += ["refined"] if refined else []
+            if residual is not None and (recovered or refined):
                 residual = self._residual(obs)
         if residual is not None:
             self._residuals.append(residual)
         return flags, err, residual
+
+    def _search(self, sampler: Sampler, start: ParticleSet, score, gen, obs, err: int) -> tuple[int, bool]:
+        """Run ``sampler`` on the frame from ``start`` and keep its set and estimate where the
+        estimate fits better than e_s ``err`` (full resolution); returns the kept e_s and whether
+        the run was kept."""
+        found = sampler.step(start, score, gen)
+        x = sampler.estimate(found)
+        e_s = int(self.score(x[None], obs)[0])
+        if e_s >= err:
+            return err, False
+        self.particles, self.last = found, x
+        return e_s, True
 
     def _residual(self, obs) -> int:
         """The thick mismatch (pixels) of the current estimate (:func:`~..observe.masks.thick_residual`)."""
