@@ -24,7 +24,12 @@ Steps (all cached in benchmarks/results/pose2sim/):
    the last estimate, pixels of that part's learned colours join the foreground where those
    colours are rare around the part; it finds the standing shank again, which the codebook
    learned as background).
-6. Control: the same tracker on masks rendered from the retargeted poses themselves
+6. Segment once more with ``--exclude-track`` of that completion track (seed 0), now with a
+   ``--exclude-margin`` of REFINED_MARGIN px instead of 10: the first exclusion's track lost the
+   standing leg, so the leg was learned as background again, and its 10 px margin left a fringe
+   of never-learned (foreground) pixels around every part that hardly moves; the completion
+   track covers the leg, and its smaller margin keeps the fringe thin.  Track that as in step 5.
+7. Control: the same tracker on masks rendered from the retargeted poses themselves
    (synthetic, noise-free).  It shows what the tracker does with these cameras and this body
    when the masks are right; it is NOT a result on real footage.
 
@@ -33,7 +38,7 @@ FUL/FUR, OAL/OAR, UAL/UAR, HAL/HAR of configs/retarget/pose2sim.yaml), per joint
 3-D distance in mm.
 
 Writes benchmarks/results/pose2sim/{summary.md, summary.json, distances.png} and
-track_completion/overlay_footage.mp4 (our model over the footage, for the best real-footage run).
+track_refined/overlay_footage.mp4 (our model over the footage, for the best real-footage run).
 
 Usage: python benchmarks/pose2sim_eval.py [--seeds 3]
 """
@@ -49,7 +54,7 @@ from _results import complete, write_summary
 
 from torchmocap import api
 from torchmocap.body import BodyModel
-from torchmocap.body.outer import OuterShape
+from torchmocap.body.outer import OuterShape, world_ellipsoids
 from torchmocap.evaluate.metrics import summarise
 from torchmocap.evaluate.plots import plot_errors
 from torchmocap.io.masks import open_dataset
@@ -66,6 +71,7 @@ OUT = HERE / "results" / "pose2sim"
 TRC = DATA / "pose2sim_output" / "S00_P00_T01_BalancingTrial_0-100.trc"
 SCALE, FPS = 0.25, 60.0
 COMPLETION = 8            # px of --complete-foreground at SCALE
+REFINED_MARGIN = 1        # px of --exclude-margin of the last segmentation (step 6)
 TIGHT = {"eps": 8.0, "brightness": (0.8, 1.15), "shadows": False}
 JOINTS = ("LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle",
           "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist")
@@ -143,11 +149,24 @@ def tracked(dataset: Path, run: Path, first: int, init: Path, n: int, **options)
     return run
 
 
-def distances(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
-    """``(m, 12)`` mm between a run's joints (video frames first..) and Pose2Sim's keypoints."""
+def offsets(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
+    """``(m, 12, 3)`` mm from Pose2Sim's keypoints to a run's joints (video frames first..)."""
     ours = joints(run / "poses.npz", names)
     m = min(len(ours), len(theirs))
-    return np.linalg.norm(ours[:m] - theirs[:m], axis=-1) * 1000.0
+    return (ours[:m] - theirs[:m]) * 1000.0
+
+
+def distances(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
+    """``(m, 12)`` mm between a run's joints and Pose2Sim's keypoints."""
+    return np.linalg.norm(offsets(run, theirs, names), axis=-1)
+
+
+def lowest_point(poses_file: Path) -> np.ndarray:
+    """``(T,)`` height (m, world z) of the lowest point of a pose file's body surface."""
+    seq = load_pose_sequence(poses_file)
+    model = BodyModel(lengths=seq.lengths.double())
+    centres, axes = world_ellipsoids(model(seq.poses.double()), OuterShape(model.tables).primitives(model.lengths, 1.0))
+    return (centres[..., 2] - axes[..., 2, :].norm(dim=-1)).min(1).values.numpy()
 
 
 def main() -> None:
@@ -178,6 +197,9 @@ def main() -> None:
     n = len(data)
     tight = tracked(segmented("masks_tight", **TIGHT), OUT / "track_tight", first, init, n)
     excluded = segmented("masks_excluded", exclude_track=str(tight), **TIGHT)
+    completion = {"environment": True, "complete_foreground": COMPLETION}
+    completed = tracked(excluded, OUT / "track_completion", first, init, n, **completion)
+    refined = segmented("masks_refined", exclude_track=str(completed), exclude_margin=REFINED_MARGIN, **TIGHT)
     control = write_rendered_masks(sil, data, first, OUT / "control_masks")
     rows, curves = [], {}
     for label, dataset, run, options in (
@@ -185,12 +207,14 @@ def main() -> None:
             ("real footage: tight codebook", OUT / "masks_tight", tight, {}),
             ("real footage: tight codebook, tight track's body excluded", excluded, OUT / "track_excluded", {}),
             ("real footage: the same, environment model", excluded, OUT / "track_environment", {"environment": True}),
-            ("real footage: the same, environment model, foreground completion", excluded, OUT / "track_completion",
-             {"environment": True, "complete_foreground": COMPLETION}),
+            ("real footage: the same, environment model, foreground completion", excluded, completed, completion),
+            (f"real footage: segmented again around the completion track ({REFINED_MARGIN} px margin), "
+             "the same tracking", refined, OUT / "track_refined", completion),
             ("control: masks rendered from the retargeted keypoints", control, OUT / "control_track", {})):
         tracked(dataset, run, first, init, n, **options)
         iou = best_shift(sil, open_dataset(dataset, FPS), [shift])[1][shift]
-        d = distances(run, theirs, names)
+        off = offsets(run, theirs, names)
+        d = np.linalg.norm(off, axis=-1)
         e = summarise(d)
         curves[label.split(": ")[-1]] = (d.mean(1), d.max(1))
         per_seed = [e.mean]
@@ -199,11 +223,13 @@ def main() -> None:
                 again = tracked(dataset, run.with_name(f"{run.name}_seed{seed}"), first, init, n, seed=seed, **options)
                 per_seed.append(float(distances(again, theirs, names).mean()))
         rows.append({"run": label, "frames": len(d), "mask_iou": iou, "per_seed_mean": per_seed,
+                     "mean_offset_mm": off.reshape(-1, 3).mean(0).round(1).tolist(),
+                     "lowest_point_mm": float(np.median(lowest_point(run / "poses.npz")) * 1000.0),
                      "per_joint_mm": dict(zip(JOINTS, d.mean(0).round(1).tolist())), **e.as_dict()})
     retargeted = np.linalg.norm(joints(fit, names) - theirs, axis=-1) * 1000.0
     plot_errors(OUT / "distances.png", curves, FPS, first,
                 title="our joints vs Pose2Sim's keypoints (neither is ground truth)")
-    footage_overlay(OUT / "track_completion")
+    footage_overlay(OUT / "track_refined")
     lines = ["# Pose2Sim demo: our tracking vs Pose2Sim's keypoints (a peer system, not ground truth)", "",
              f"4 real cameras, 1/4 size ({', '.join(f'{c.size[0]}x{c.size[1]}' for c in data.cameras)}), "
              f"60 Hz, BIHS; compared joints: {', '.join(JOINTS)}", "",
@@ -215,15 +241,19 @@ def main() -> None:
              "Mask IoU: the masks' overlap with the retargeted body's silhouettes (a fitted body, not the truth).", "",
              "Mean distance: of seed 0 (the run the other columns describe); the runs with the environment model "
              f"also with seeds 1-{args.seeds - 1}, and their mean over seeds.", "",
+             "Mean offset: of our joints from Pose2Sim's keypoints, world x/y/z (z up, the calibration's floor "
+             "at z = 0); lowest point: median over frames of the height of our body's lowest surface point "
+             f"(the body retargeted onto Pose2Sim's keypoints: {np.median(lowest_point(fit)) * 1000:.0f} mm).", "",
              "| run | frames | mask IoU | mean distance (mm) | per seed (mm) | mean over seeds (mm) | "
-             "mean of per-frame max | frames max <= 100 mm | "
+             "mean of per-frame max | frames max <= 100 mm | mean offset x/y/z (mm) | lowest point (mm) | "
              + " | ".join(JOINTS) + " |",
-             "|---|---|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
+             "|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
     for r in rows:
         seeds = " / ".join(f"{v:.1f}" for v in r["per_seed_mean"])
         lines.append(f"| {r['run']} | {r['frames']} | {r['mask_iou']:.3f} | {r['mean']:.1f} | {seeds} | "
                      f"{np.mean(r['per_seed_mean']):.1f} | {r['mean_of_max']:.1f} | "
-                     f"{100 * r['frac_max_le_100']:.1f} % | "
+                     f"{100 * r['frac_max_le_100']:.1f} % | {' / '.join(f'{v:.0f}' for v in r['mean_offset_mm'])} | "
+                     f"{r['lowest_point_mm']:.0f} | "
                      + " | ".join(f"{r['per_joint_mm'][j]:.0f}" for j in JOINTS) + " |")
     write_summary(OUT, lines, {"shift": shift, "iou_by_shift": ious, "retarget_residual_mm": float(retargeted.mean()),
                                "runs": rows})
