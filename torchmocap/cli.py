@@ -125,7 +125,10 @@ def _parser() -> argparse.ArgumentParser:
                     "of an earlier segmentation of the same inputs; the tracked body's silhouette is cut out of "
                     "every learning frame, so the model learns only what the body did not cover")
     sg.add_argument("--exclude-margin", type=int, default=10, metavar="PX",
-                    help="with --exclude-track: dilation of the tracked silhouette (default: %(default)s)")
+                    help="with --exclude-track: dilation of the tracked silhouette (default: %(default)s).  "
+                    "Pixels the dilated body covers in every learning frame are never learned and stay "
+                    "foreground; once a track covers the whole body, segment again around it with a thin "
+                    "margin (1 px on Pose2Sim's demo at 1/4 size)")
 
     ov = sub.add_parser("overlay", help="video of a tracked model over the camera footage it came from",
                         description="For a track of a mask folder written by torchmocap segment: reads the "
