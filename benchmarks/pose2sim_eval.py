@@ -243,7 +243,8 @@ def main() -> None:
              f"also with seeds 1-{args.seeds - 1}, and their mean over seeds.", "",
              "Mean offset: of our joints from Pose2Sim's keypoints, world x/y/z (z up; z = 0 is the "
              "calibration's ground plane, the floor); lowest point: median over frames of the height of our "
-             f"body's lowest surface point (the body retargeted onto Pose2Sim's keypoints: {np.median(lowest_point(fit)) * 1000:.0f} mm).", "",
+             "body's lowest surface point (the body retargeted onto Pose2Sim's keypoints: "
+             f"{np.median(lowest_point(fit)) * 1000:.0f} mm).", "",
              "| run | frames | mask IoU | mean distance (mm) | per seed (mm) | mean over seeds (mm) | "
              "mean of per-frame max | frames max <= 100 mm | mean offset x/y/z (mm) | lowest point (mm) | "
              + " | ".join(JOINTS) + " |",
