@@ -185,7 +185,7 @@ def test_video_files_are_read_like_image_folders(tmp_path, background):
     assert np.abs(got[0].astype(int) - frames[2]).mean() < 8          # lossy codec
 
 
-def test_segment_command(tmp_path, background):
+def test_segment_command(tmp_path, background, capsys):
     from torchmocap.cli import main
     rng = np.random.default_rng(6)
     _write_camera(tmp_path / "a", [_scene(t - 12, rng, background)[0] for t in range(16)])
@@ -195,6 +195,16 @@ def test_segment_command(tmp_path, background):
                  str(tmp_path / "o"), "--learn-frames", "12", "--frames", "12:16", "--method", "mog2"]) == 0
     data = open_dataset(tmp_path / "o")
     assert len(data) == 4 and _iou(data.foreground(0)[0], _scene(0, rng, background)[1]) > 0.9
+    # the clean-up sizes reach the job, are recorded with the masks, and a negative one is refused
+    assert main(["segment", str(tmp_path / "a"), "--calibration", str(tmp_path / "c.toml"), "--out",
+                 str(tmp_path / "o3"), "--learn-frames", "12", "--frames", "12:16", "--open-px", "1",
+                 "--close-px", "3"]) == 0
+    seg = json.loads((tmp_path / "o3" / "segment.json").read_text())
+    assert (seg["open_px"], seg["close_px"]) == (1, 3)
+    assert _iou(open_dataset(tmp_path / "o3").foreground(0)[0], _scene(0, rng, background)[1]) > 0.9
+    assert main(["segment", str(tmp_path / "a"), "--calibration", str(tmp_path / "c.toml"), "--out",
+                 str(tmp_path / "o4"), "--close-px", "-1"]) == 2
+    assert "clean-up sizes must be >= 0 px, got open 3, close -1" in capsys.readouterr().err
 
 
 def test_footage_of_a_distorted_camera_is_undistorted(tmp_path, background):

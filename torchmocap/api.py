@@ -327,7 +327,7 @@ def calibrate_cameras(videos: list, board: str | Path, out: str | Path, *, intri
 def segment_footage(videos: list, calibration: str | Path, out: str | Path, *, method: str = "codebook",
                     background: list | None = None, learn_frames: int = 50, frames: str | None = None,
                     offsets: list[int] | None = None, scale: float = 1.0, shadows: bool = True,
-                    min_area: int = 50, cropped: bool = False, eps: float = 15.0,
+                    open_px: int = 3, close_px: int = 7, min_area: int = 50, cropped: bool = False, eps: float = 15.0,
                     brightness: tuple[float, float] = (0.6, 1.25), exclude_track: str | Path | None = None,
                     exclude_margin: int = 10, progress: bool = True) -> dict:
     """Foreground masks of synchronised camera footage (see ``torchmocap segment --help``)."""
@@ -335,7 +335,8 @@ def segment_footage(videos: list, calibration: str | Path, out: str | Path, *, m
     start, stop = parse_frames(frames)
     opts = SegmentOptions(method=method, start=start, stop=stop, scale=scale,
                           offsets=tuple(offsets) if offsets else None, learn_frames=learn_frames,
-                          shadows=shadows, min_area=min_area, cropped=cropped, eps=eps,
+                          shadows=shadows, open_px=open_px, close_px=close_px, min_area=min_area,
+                          cropped=cropped, eps=eps,
                           brightness=tuple(brightness),
                           exclude_track=None if exclude_track is None else str(exclude_track),
                           exclude_margin=exclude_margin)

@@ -107,6 +107,14 @@ def _parser() -> argparse.ArgumentParser:
     sg.add_argument("--scale", type=float, default=1.0,
                     help="resize factor: masks and calibration at this fraction of the footage's size")
     sg.add_argument("--no-shadows", action="store_true", help="keep shadow-like pixels as foreground")
+    sg.add_argument("--open-px", type=int, default=3, metavar="PX",
+                    help="clean-up: diameter of the morphological opening that removes speckle (default: "
+                    "%(default)s; 0 or 1: none)")
+    sg.add_argument("--close-px", type=int, default=7, metavar="PX",
+                    help="clean-up: diameter of the morphological closing that fills small gaps (default: "
+                    "%(default)s; 0 or 1: none).  It also fills a silhouette's concave outline: at a low --scale a "
+                    "smaller closing keeps the masks closer to the body (on Pose2Sim's demo at 1/4 size, 3 px in "
+                    "the last segmentation left the tracked joints 2 mm nearer Pose2Sim's keypoints; README)")
     sg.add_argument("--min-area", type=int, default=50,
                     help="drop foreground components smaller than this many pixels (default: %(default)s)")
     sg.add_argument("--cropped-frames", action="store_true",
@@ -508,7 +516,8 @@ def main(argv: list[str] | None = None) -> int:
             s = api.segment_footage(args.videos, args.calibration, args.out, method=args.method,
                                     background=args.background, learn_frames=args.learn_frames,
                                     frames=args.frames, offsets=args.offsets, scale=args.scale,
-                                    shadows=not args.no_shadows, min_area=args.min_area,
+                                    shadows=not args.no_shadows, open_px=args.open_px, close_px=args.close_px,
+                                    min_area=args.min_area,
                                     cropped=args.cropped_frames, eps=args.eps, brightness=args.brightness,
                                     exclude_track=args.exclude_track, exclude_margin=args.exclude_margin)
             print(f"wrote {s['frames']} frames of masks for {len(s['cameras'])} cameras to {s['out']} "

@@ -111,6 +111,9 @@ def segment(videos: list, calibration: str | Path, out: str | Path, opts: Segmen
         raise InputError(f"unknown background model {opts.method!r}; choose one of {METHODS}")
     if opts.method != "codebook" and (opts.exclude_track or opts.eps != 15.0 or tuple(opts.brightness) != (0.6, 1.25)):
         raise InputError("--exclude-track, --eps and --brightness are settings of the codebook model")
+    if opts.open_px < 0 or opts.close_px < 0 or opts.min_area < 0:
+        raise InputError(f"clean-up sizes must be >= 0 px, got open {opts.open_px}, close {opts.close_px}, "
+                         f"min area {opts.min_area}")
     if opts.exclude_track and background is not None:
         raise InputError("--exclude-track applies to learning from the footage itself, not from --background")
     out = Path(out)
