@@ -83,13 +83,18 @@ def joints(poses_file: Path, names: dict) -> np.ndarray:
     return load_joint_track(poses_file).positions[:, [tables.part_index(names[j]) for j in JOINTS]]
 
 
-def silhouettes(poses_file: Path, cameras) -> np.ndarray:
-    """``(T, C, H_max, W_max)`` bool silhouettes of a pose file's body on ``cameras``."""
+def posed_body(poses_file: Path):
+    """A pose file's body: its kinematics over the ``T`` frames and its outer-shape ellipsoids."""
     seq = load_pose_sequence(poses_file)
     model = BodyModel(lengths=seq.lengths.double())
-    renderer = SilhouetteRenderer(cameras, OuterShape(model.tables).primitives(model.lengths, 1.0))
     with torch.no_grad():
-        return renderer.render(model(seq.poses.double())).numpy()
+        return model(seq.poses.double()), OuterShape(model.tables).primitives(model.lengths, 1.0)
+
+
+def silhouettes(poses_file: Path, cameras) -> np.ndarray:
+    """``(T, C, H_max, W_max)`` bool silhouettes of a pose file's body on ``cameras``."""
+    kin, ell = posed_body(poses_file)
+    return SilhouetteRenderer(cameras, ell).render(kin).numpy()
 
 
 def best_shift(sil: np.ndarray, data, shifts=range(-3, 4)) -> tuple[int, dict]:
@@ -163,9 +168,7 @@ def distances(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
 
 def lowest_point(poses_file: Path) -> np.ndarray:
     """``(T,)`` height (m, world z) of the lowest point of a pose file's body surface."""
-    seq = load_pose_sequence(poses_file)
-    model = BodyModel(lengths=seq.lengths.double())
-    centres, axes = world_ellipsoids(model(seq.poses.double()), OuterShape(model.tables).primitives(model.lengths, 1.0))
+    centres, axes = world_ellipsoids(*posed_body(poses_file))
     return (centres[..., 2] - axes[..., 2, :].norm(dim=-1)).min(1).values.numpy()
 
 
