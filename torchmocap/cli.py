@@ -262,8 +262,9 @@ def _parser() -> argparse.ArgumentParser:
                    "search of poorly fitting frames that starts from limbs found in the silhouettes, "
                    "flagged retried/proposed/recovered in stats.csv; on real footage bihs does better), "
                    "bihs_refine (bihs_robust with one more run on each frame searched again, flagged "
-                   "refined: lower mean errors at up to a third more evaluations), bihs_thesis, bihs_adaptive, "
-                   "bihs_fast (default: %(default)s)")
+                   "refined: lower mean errors at up to a third more evaluations), bihs_csd (bihs_robust "
+                   "with covariance-scaled diffusion: lower mean errors, no more frames within 100 mm), "
+                   "bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s)")
     t.add_argument("--presets-file", help="another presets YAML file (same format)")
     t.add_argument("--dof-set", default="tracking", help="d.o.f. set to track (default: %(default)s)")
     t.add_argument("--init", default="dataset",

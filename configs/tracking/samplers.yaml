@@ -196,6 +196,14 @@ presets:
       evaluations per frame, but no fewer frames over 100 mm (see the README)
     recover: {<<: *robust_recover, refine: 1}
 
+  bihs_csd:
+    <<: *robust
+    description: bihs_robust with covariance-scaled diffusion (4.4.1.1) after every stage's
+      first layer; lower mean joint errors than bihs_robust on the CMU kicks (13.2 against 17.3
+      mm, seeds 0-9) and sessions at as many evaluations per frame, but no more frames within
+      100 mm, and longer limb losses in 10_03 (see the README)
+    diffusion: covariance
+
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41
       for the limb partitions
