@@ -288,7 +288,7 @@ def test_swivel_jumps_turn_one_pair_of_the_chosen_particles(space):
 
 def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert load_sampler("bihs", space).recover_ratio == 0           # off unless a preset asks
-    robust = load_sampler(TrackOptions().preset, space)      # the default: bihs + final pass + jumps + recovery
+    robust = load_sampler("bihs_robust", space)              # bihs + final pass + jumps + recovery
     bihs = load_sampler("bihs", space)
     assert robust.name == "bihs_robust" and robust.stages[:-1] == bihs.stages   # + a pass over the whole state
     polish = robust.stages[-1]
@@ -300,6 +300,9 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     refine = load_sampler("bihs_refine", space)          # bihs_robust, refined after the second search
     assert replace(refine, name=robust.name, description=robust.description, recover_refine=0) == robust
     assert refine.recover_refine == 1 and "refined by up to 1 more run" in refine.summary()
+    default = load_sampler(TrackOptions().preset, space)     # bihs_robust with covariance-scaled diffusion
+    assert default.name == "bihs_csd" and default.diffusion == "covariance" and robust.diffusion == "constant"
+    assert replace(default, name=robust.name, description=robust.description, diffusion="constant") == robust
     for recover, msg in [("{ratio: 0.5}", r"recover\.ratio.*0 \(off\) or >= 1"),
                          ("{ratio: 1.5, window: 0}", r"recover\.window.*positive"),
                          ("{ratio: 1.5, std: -1}", r"recover\.std.*positive"),

@@ -255,7 +255,7 @@ def _parser() -> argparse.ArgumentParser:
                        "--resume continues from the last finished frame with the same result.")
     t.add_argument("dataset", help="scene folder or mask folder")
     t.add_argument("out", help="result folder")
-    t.add_argument("--preset", default="bihs_robust",
+    t.add_argument("--preset", default="bihs_csd",
                    help="sampler preset of configs/tracking/samplers.yaml: sir, apf, apf_vsd, apf_csd, "
                    "ps, ihs, bihs, bihs_swivel, bihs_robust (bihs with swivel jumps, a final pass over the "
                    "whole state, twice the motion model's sigma for the spine and neck, and a second "
@@ -263,8 +263,9 @@ def _parser() -> argparse.ArgumentParser:
                    "flagged retried/proposed/recovered in stats.csv; on real footage bihs does better), "
                    "bihs_refine (bihs_robust with one more run on each frame searched again, flagged "
                    "refined: lower mean errors at up to a third more evaluations), bihs_csd (bihs_robust "
-                   "with covariance-scaled diffusion: lower mean errors, no more frames within 100 mm), "
-                   "bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s)")
+                   "with covariance-scaled diffusion: lower mean errors on clean masks, about 30 %% longer "
+                   "frames), bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s; on real "
+                   "footage use bihs)")
     t.add_argument("--presets-file", help="another presets YAML file (same format)")
     t.add_argument("--dof-set", default="tracking", help="d.o.f. set to track (default: %(default)s)")
     t.add_argument("--init", default="dataset",
@@ -435,7 +436,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="the sequences are video sequences (scene or mask folders with labels.csv, e.g. from "
                     "`scene --kitchen --labels`): track each first (a work unit of the same engine, into "
                     "OUT/tracks/<sequence>/, resumed on a re-run) and recognise on the tracked poses")
-    kt.add_argument("--preset", default="bihs_robust", help="with --track: sampler preset (default: %(default)s)")
+    kt.add_argument("--preset", default="bihs_csd", help="with --track: sampler preset (default: %(default)s)")
     kt.add_argument("--init", default="dataset",
                     help="with --track: initial pose, dataset (scenes) or default (default: %(default)s)")
     kt.add_argument("--environment", action="store_true",

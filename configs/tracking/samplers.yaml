@@ -165,7 +165,8 @@ presets:
       - *arms
 
   bihs_robust: &robust
-    description: the default of `torchmocap track` - bihs with the swivel jumps of bihs_swivel, a
+    description: the default of `torchmocap track` until stop 28 (now bihs_csd, this with
+      covariance-scaled diffusion) - bihs with the swivel jumps of bihs_swivel, a
       final pass over the whole state (an APF of 3 layers x 300 particles from 0.3 sigma, which
       refines torso and limbs together after the partitioned stages fixed them one by one), and
       a second search of poorly fitting uninformed frames (a relative shape error above 1.3 x the
@@ -198,10 +199,11 @@ presets:
 
   bihs_csd:
     <<: *robust
-    description: bihs_robust with covariance-scaled diffusion (4.4.1.1) after every stage's
-      first layer; lower mean joint errors than bihs_robust on the CMU kicks (13.2 against 17.3
-      mm, seeds 0-9) and sessions at as many evaluations per frame, but no more frames within
-      100 mm, and longer limb losses in 10_03 (see the README)
+    description: the default of `torchmocap track` - bihs_robust with covariance-scaled
+      diffusion (4.4.1.1) after every stage's first layer; lower mean joint errors than bihs_robust on the CMU kicks (13.2 against 17.3
+      mm, seeds 0-9), the sessions and the demo scene at about as many evaluations per frame,
+      but hardly more frames within 100 mm (93.4 against 92.7 % of the kicks'), longer limb
+      losses in 10_03 and about 30 % longer frames (see the README)
     diffusion: covariance
 
   bihs_thesis:

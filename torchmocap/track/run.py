@@ -81,7 +81,7 @@ class TrackOptions:
     the low_variance control) score their particles (:class:`.tracker.Tracker`).
     """
 
-    preset: str = "bihs_robust"
+    preset: str = "bihs_csd"
     dof_set: str = "tracking"
     init: str = "dataset"
     body: str = "dataset"
