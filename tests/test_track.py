@@ -125,7 +125,8 @@ def test_gaussian_noise_has_the_requested_covariance():
     g = torch.Generator().manual_seed(3)
     A = torch.randn(3, 3, generator=g, dtype=torch.float64)
     cov = A @ A.T
-    cov[2] = cov[:, 2] = 0.0            # singular, as a collapsed particle set can be
+    cov[2] = cov[:, 2] = 0.0            # singular, as a collapsed particle set can be ...
+    cov[2, 2] = 1e-4                    # ... plus the floor the samplers add
     z = gaussian_noise(200_000, cov, g)
     assert torch.allclose(z.T @ z / len(z), cov, atol=0.03 * float(cov.abs().max()))
 
@@ -512,12 +513,13 @@ def test_bihs_tracks_the_builtin_scene(scene, model, space):
     assert np.mean(errs) < 0.04
 
 
-@pytest.mark.parametrize("preset", ["bihs", "bihs_swivel", "apf"])
+@pytest.mark.parametrize("preset", ["bihs", "bihs_swivel", "apf", "apf_vsd", "apf_csd", "bihs_csd"])
 def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, space, preset):
-    """Stages with constant diffusion run all their layers in one numba call
-    (layer_kernels.anneal_layers); the one-layer-at-a-time path (torch resampling arithmetic
-    around the scoring kernel) is its oracle: the same random numbers give the same particle
-    sets and evaluation counts."""
+    """Stages without adaptive sample sets run all their layers in one numba call
+    (layer_kernels.anneal_layers); the one-layer-at-a-time path (torch resampling arithmetic,
+    weighted covariances and Cholesky factors around the scoring kernel) is its oracle: the
+    same random numbers give the same particle sets and evaluation counts (with scaled diffusion
+    the poses to rounding: the two paths sum the covariances in different orders)."""
     from torchmocap.track.sampler import Sampler
     from torchmocap.track.tracker import FrameScore
     sc = read_scene(scene)
@@ -532,7 +534,11 @@ def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, space, pres
     a = sampler.step(start, fused, torch.Generator().manual_seed(4))
     b = sampler.step(start, layered, torch.Generator().manual_seed(4))
     assert fused.evaluations == layered.evaluations == cfg.evaluations
-    assert torch.equal(a.x, b.x) and torch.equal(a.errors, b.errors) and torch.equal(a.log_w, b.log_w)
+    assert torch.equal(a.errors, b.errors) and torch.equal(a.log_w, b.log_w)
+    if cfg.diffusion == "constant":
+        assert torch.equal(a.x, b.x)
+    else:
+        assert torch.allclose(a.x, b.x, rtol=0, atol=1e-12)
 
 
 def _interrupted_run(monkeypatch, scene, out, opts, at_call: int, run=track) -> None:

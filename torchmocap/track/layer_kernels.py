@@ -8,14 +8,18 @@ kernels do each layer's bookkeeping in one call each:
   stage's parameters with noise drawn by the caller, elitism and clamping to the joint limits
   (pelvis rotations wrapped);
 - :func:`power_log_weights`: errors -> eqs 4.27 and 4.29 -> normalised log weights;
-- :func:`anneal_layers`: all layers of one stage with constant diffusion, scoring through the
-  fused silhouette kernel (:func:`torchmocap.render.kernels.score_poses_kernel`);
+- :func:`set_diffusion`: a layer's variance- or covariance-scaled diffusion (thesis 4.4.1.1)
+  from the set before it;
+- :func:`anneal_layers`: all layers of one stage (constant, variance- or covariance-scaled
+  diffusion), scoring through the fused silhouette kernel
+  (:func:`torchmocap.render.kernels.score_poses_kernel`);
 - :func:`anneal_branches`, which the sampler calls: a sequence of such stages, or every stage
   of every branch of a branch stage (BIHS's partitioning schemes, about 20 stages), in one
   call instead of a few Python calls per layer.
 
 They compute what :func:`~.particles.systematic_resample`, :func:`~torchmocap.body.rotations.
-wrap_angle`, :meth:`~torchmocap.body.pose.PoseSpace.clamp` and
+wrap_angle`, :meth:`~torchmocap.body.pose.PoseSpace.clamp`, :func:`~.particles.
+weighted_covariance`, :func:`~.particles.gaussian_noise` and
 :class:`~torchmocap.observe.weights.WeightFunction` compute with torch; the tests hold them to
 those references.
 """
@@ -27,6 +31,9 @@ import numba as nb
 import numpy as np
 
 from ..render.kernels import score_poses_kernel
+
+#: the fused kernels' codes of the preset key ``diffusion`` (their index)
+DIFFUSION_MODES = ("constant", "variance", "covariance")
 
 
 @nb.njit(cache=True)
@@ -113,9 +120,71 @@ def power_log_weights(errors, beta, out):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True)
-def anneal_layers(x_prev, log_w_prev, err_prev, u0, noise, cols, scale, elitist, lo, hi, wrap, beta,
-                  fk, parts, cl, rad, KR, Kt, sizes, near, bits_fb, bits_b, has_block, n_fg, block,
-                  x_out, err_out, log_w_out):  # pragma: no cover - compiled
+def set_diffusion(x, log_w, cols, z, sig, factor, floor_ratio, mode, noise, scale):  # pragma: no cover - compiled
+    """The diffusion of one layer after a stage's first with variance- (``mode`` 1) or
+    covariance-scaled (2) diffusion, thesis 4.4.1.1, as the sampler's layer-by-layer path
+    draws it: C = ``factor`` x the weighted covariance of the set's diffused parameters +
+    diag((``floor_ratio`` x ``sig``)^2); mode 1 writes noise = z, scale = sqrt(diag C), mode 2
+    noise = z L^T with L the Cholesky factor of C (L L^T = C), scale = 1.
+
+    Args:
+        x: ``(N0, D)`` the set before the layer; log_w: ``(N0,)`` its normalised log weights.
+        cols: ``(d,)`` int64 the diffused parameters; z: ``(n, d)`` standard normal draws.
+        sig: ``(d,)`` the stage's first-layer stds; factor: the schedule's alpha_m (the
+            constant diffusion's variance ratio at this layer); floor_ratio: the floor's std
+            in units of ``sig``.
+        noise: ``(n, d)``, scale: ``(d,)`` float64, written (for :func:`propagate`).
+    """
+    n0 = x.shape[0]
+    n, d = z.shape
+    m = -np.inf
+    for i in range(n0):
+        m = max(m, log_w[i])
+    w = np.empty(n0)
+    tot = 0.0
+    for i in range(n0):
+        w[i] = math.exp(log_w[i] - m)
+        tot += w[i]
+    mu = np.zeros(d)
+    for i in range(n0):
+        w[i] /= tot
+        for a in range(d):
+            mu[a] += w[i] * x[i, cols[a]]
+    C = np.zeros((d, d))
+    dev = np.empty(d)
+    for i in range(n0):
+        if w[i] == 0.0:
+            continue
+        for a in range(d):
+            dev[a] = x[i, cols[a]] - mu[a]
+        for a in range(d):
+            wa = w[i] * dev[a]
+            for b in range(a + 1):
+                C[a, b] += wa * dev[b]
+    for a in range(d):
+        for b in range(a):
+            C[a, b] *= factor
+            C[b, a] = C[a, b]
+        C[a, a] = C[a, a] * factor + (floor_ratio * sig[a]) ** 2
+    if mode == 1:
+        for a in range(d):
+            scale[a] = math.sqrt(C[a, a])
+        noise[:] = z
+        return
+    L = np.linalg.cholesky(C)
+    for i in range(n):
+        for a in range(d):
+            t = 0.0
+            for b in range(a + 1):
+                t += z[i, b] * L[a, b]
+            noise[i, a] = t
+    scale[:] = 1.0
+
+
+@nb.njit(cache=True)
+def anneal_layers(x_prev, log_w_prev, err_prev, u0, noise, cols, scale, mode, shrink, floor_ratio, elitist,
+                  lo, hi, wrap, beta, fk, parts, cl, rad, KR, Kt, sizes, near, bits_fb, bits_b, has_block,
+                  n_fg, block, x_out, err_out, log_w_out):  # pragma: no cover - compiled
     """M annealing layers of one stage: per layer :func:`propagate` (resample, diffuse, elitism,
     clamp), the shape error of every particle (forward kinematics and silhouette XOR summed
     over cameras) and :func:`power_log_weights`; the same arithmetic, layer by layer, as the
@@ -124,7 +193,12 @@ def anneal_layers(x_prev, log_w_prev, err_prev, u0, noise, cols, scale, elitist,
     Args:
         x_prev, log_w_prev, err_prev: ``(N0, D)``, ``(N0,)``, ``(N0,)`` float64 incoming set.
         u0: ``(M,)`` resampling offsets; noise: ``(M, n, d)`` standard normal draws; scale:
-            ``(M, d)`` diffusion stds per layer; cols: ``(d,)`` int64 diffused parameters.
+            ``(M, d)`` the constant diffusion's stds per layer; cols: ``(d,)`` int64 diffused
+            parameters.
+        mode: the index of the preset's diffusion in :data:`DIFFUSION_MODES`; with variance- or
+            covariance-scaled diffusion the layers after the first diffuse as
+            :func:`set_diffusion` with ``factor`` = ``shrink`` ** (2 k) at layer k and
+            ``floor_ratio``.
         elitist: copy the lowest-error particle of each layer's input set undisturbed.
         lo, hi, wrap: joint limits and wrapped parameters (see :func:`propagate`); beta: eq 4.29.
         fk ... n_fg, block: the arguments of :func:`score_poses_kernel` between the poses and
@@ -141,11 +215,18 @@ def anneal_layers(x_prev, log_w_prev, err_prev, u0, noise, cols, scale, elitist,
     e_cam = np.empty((n, C), np.int64)
     proj = np.empty((n, C), np.int64)
     ovl = np.empty((n, C), np.int64)
+    d = cols.shape[0]
+    z_k = np.empty((n, d))
+    s_k = np.empty(d)
     x_cur, w_cur, e_cur = x_prev, log_w_prev, err_prev
     for k in range(M):
         elite = np.argmin(e_cur) if elitist else -1
         x = np.empty((n, D))
-        propagate(x_cur, w_cur, u0[k], noise[k], cols, scale[k], elite, lo, hi, wrap, x)
+        if k > 0 and mode > 0:
+            set_diffusion(x_cur, w_cur, cols, noise[k], scale[0], shrink ** (2 * k), floor_ratio, mode, z_k, s_k)
+            propagate(x_cur, w_cur, u0[k], z_k, cols, s_k, elite, lo, hi, wrap, x)
+        else:
+            propagate(x_cur, w_cur, u0[k], noise[k], cols, scale[k], elite, lo, hi, wrap, x)
         for i in range(n):
             for a in range(D):
                 xf[i, a] = np.float32(x[i, a])
@@ -173,9 +254,9 @@ PLAN_COLUMNS = ("branch", "layers", "particles", "col", "dims", "scale", "noise"
 
 
 @nb.njit(cache=True)
-def anneal_branches(x_in, log_w_in, err_in, plan, cols, scales, u0, noise, parts, cl, rad, elitist, lo, hi,
-                    wrap, beta, fk, KR, Kt, sizes, near, bits_fb, bits_b, has_block, n_fg,
-                    x_out, err_out, log_w_out):  # pragma: no cover - compiled
+def anneal_branches(x_in, log_w_in, err_in, plan, cols, scales, u0, noise, parts, cl, rad, mode, shrinks,
+                    floor_ratio, elitist, lo, hi, wrap, beta, fk, KR, Kt, sizes, near, bits_fb, bits_b,
+                    has_block, n_fg, x_out, err_out, log_w_out):  # pragma: no cover - compiled
     """The stages of a branch stage, each as :func:`anneal_layers`: every branch starts from the
     incoming set and runs its stages in turn; the branches' final sets are written one after
     the other (not re-weighted together).
@@ -189,6 +270,7 @@ def anneal_branches(x_in, log_w_in, err_in, plan, cols, scales, u0, noise, parts
             ``rad``, and the scoring block size.
         cols, scales, u0, noise: the stages' values, flat, at the plan's offsets.
         parts, cl, rad: ``(E_all,)``, ``(E_all, 3)``, ``(E_all, 3)`` the stages' render sets.
+        mode, floor_ratio: as in :func:`anneal_layers`; shrinks: ``(S,)`` the stages' ``shrink``.
         elitist ... n_fg: as in :func:`anneal_layers` (fk and the frame's arrays).
         x_out, err_out, log_w_out: the merged final sets, ``(sum N_final, D)`` etc.
 
@@ -208,7 +290,8 @@ def anneal_branches(x_in, log_w_in, err_in, plan, cols, scales, u0, noise, parts
         e = np.empty(N)
         w = np.empty(N)
         ok = anneal_layers(x_cur, w_cur, e_cur, u0[v0:v0 + M], noise[n0:n0 + M * N * d].reshape((M, N, d)),
-                           cols[c0:c0 + d], scales[s0:s0 + M * d].reshape((M, d)), elitist, lo, hi, wrap, beta,
+                           cols[c0:c0 + d], scales[s0:s0 + M * d].reshape((M, d)), mode, shrinks[s], floor_ratio,
+                           elitist, lo, hi, wrap, beta,
                            fk, parts[e0:e0 + E], cl[e0:e0 + E], rad[e0:e0 + E], KR, Kt, sizes, near, bits_fb,
                            bits_b, has_block, n_fg, block, x, e, w)
         if not ok:

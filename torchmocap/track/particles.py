@@ -75,8 +75,11 @@ def weighted_covariance(x: torch.Tensor, log_w: torch.Tensor) -> torch.Tensor:
 
 
 def gaussian_noise(n: int, cov: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    """``(n, D)`` samples of N(0, cov) through the eigendecomposition of eqs 4.35-4.37
-    (negative eigenvalues of a nearly singular sample covariance are clipped to zero)."""
-    lam, U = torch.linalg.eigh(cov)
+    """``(n, D)`` samples of N(0, cov) for a positive definite ``cov (D, D)`` (the samplers add a
+    floor to a set's covariance): standard normal draws times the Cholesky factor L, L L^T = cov.
+    Thesis eqs 4.35-4.37 factor cov by its eigendecomposition; every factor A with A A^T = cov
+    draws the same distribution, and the Cholesky factor is unique, so the fused numba path
+    (:func:`.layer_kernels.set_diffusion`) turns the same draws into the same samples."""
+    L = torch.linalg.cholesky(cov)
     z = torch.randn(n, cov.shape[0], generator=generator, dtype=torch.float64)
-    return (z * lam.clamp(min=0).sqrt()) @ U.T
+    return z @ L.T

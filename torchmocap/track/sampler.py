@@ -29,7 +29,7 @@ from .particles import ParticleSet, gaussian_noise, weighted_covariance
 #: with ``params = ()``, which must give errors that compare across batches.  A score function
 #: that is the plain shape error may also offer ``fused_args(parts)``, the scoring arguments of
 #: :func:`.layer_kernels.anneal_branches` (None where it cannot), and ``count(n)``, told of the
-#: n evaluations made there; with constant diffusion an annealing stage then runs all its
+#: n evaluations made there; without adaptive sample sets an annealing stage then runs all its
 #: layers, and a branch stage all its stages, in one numba call.
 ScoreFn = Callable[[torch.Tensor, "tuple[int, ...] | None"], torch.Tensor]
 
@@ -223,15 +223,15 @@ class Sampler:
         return cur
 
     def _fused_args(self, score):
-        """``score.fused_args`` where this strategy can run fused (constant diffusion, fixed
-        sample sets) and the score function offers it, else None."""
-        if self.config.adaptive or self.config.diffusion != "constant":
+        """``score.fused_args`` where this strategy can run fused (fixed sample sets, any
+        diffusion) and the score function offers it, else None."""
+        if self.config.adaptive:
             return None
         return getattr(score, "fused_args", None)
 
     def _branches_fused(self, cur: ParticleSet, stage: BranchStage, estimated, fused, score, generator):
-        """:meth:`_branches` in one :func:`.layer_kernels.anneal_branches` call (constant
-        diffusion, a score function that offers ``fused_args``), drawing the random numbers in
+        """:meth:`_branches` in one :func:`.layer_kernels.anneal_branches` call (fixed sample
+        sets, a score function that offers ``fused_args``), drawing the random numbers in
         the order the stage-by-stage path draws them; None where a stage cannot be fused."""
         runs, est = [], estimated               # (branch, stage, its render set) in run order
         for b, branch in enumerate(stage.branches):
@@ -251,16 +251,17 @@ class Sampler:
         drawing the random numbers in the order the layer-by-layer path draws them; returns the
         branches' final sets one after the other as ``(x, errors, log_w)`` arrays."""
         plan = np.empty((len(runs), len(layer_kernels.PLAN_COLUMNS)), np.int64)
-        cols, scales, u0, noise, parts, cl, rad = [], [], [], [], [], [], []
+        cols, scales, shrinks, u0, noise, parts, cl, rad = [], [], [], [], [], [], [], []
         offs = np.zeros(5, np.int64)                 # cols, scales, noise, u0, ellipsoids
         n_out = 0
         for i, ((b, s), a) in enumerate(zip(runs, args)):
-            _, c, _, _, sc, _ = self._plan(s)
+            _, c, _, shrink, sc, _ = self._plan(s)
             M, N, d, E = s.layers, s.particles, len(c), len(a[1])
             plan[i] = (b, M, N, offs[0], d, offs[1], offs[2], offs[3], offs[4], E, kernels.block_size(N))
             offs += (d, M * d, M * N * d, M, E)
             cols.append(c)
             scales.append(sc.reshape(-1))
+            shrinks.append(shrink)
             for k in range(M):
                 u0.append(float(torch.rand(1, generator=generator, dtype=torch.float64)))
                 z = torch.randn(N, d, generator=generator, dtype=torch.float64)
@@ -278,8 +279,9 @@ class Sampler:
             np.ascontiguousarray(cur.x.double().numpy()), np.ascontiguousarray(cur.log_w.double().numpy()),
             np.ascontiguousarray(cur.errors.double().numpy()), plan, np.concatenate(cols), np.concatenate(scales),
             np.array(u0), np.concatenate(noise), np.concatenate(parts), np.concatenate(cl), np.concatenate(rad),
-            bool(self.config.elitist), self.lower, self.upper, self.wrap_np, float(self.config.beta), fk, *frame,
-            x, e, log_w)
+            layer_kernels.DIFFUSION_MODES.index(self.config.diffusion), np.array(shrinks, np.float64),
+            0.5 * self.config.final_std_ratio, bool(self.config.elitist), self.lower, self.upper, self.wrap_np,
+            float(self.config.beta), fk, *frame, x, e, log_w)
         if not ok:
             raise InputError("shape errors must be finite")
         score.count(int((plan[:, 1] * plan[:, 2]).sum()))
