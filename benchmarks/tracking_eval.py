@@ -13,6 +13,8 @@ ground truth of the first frame, seed 0):
             5 % shape mismatch (inner lengths +-5 %, outer scale +5 %)
   clips     BIHS on 8 noise-free 10 s clips of all three CMU sessions (robustness: the share of
             frames whose largest joint error is <= 100 mm, per clip and over all of them)
+            (cameras, realism and clips track with --preset, default bihs; another preset
+            writes <experiment>_<preset>/)
   sessions  BIHS on the whole sessions 13_29, 13_30 and 14_14 (514-970 frames; the scenes of
             benchmarks/activity_eval.py) with --seeds, started from the ground truth of
             frame 0: the issue's robustness target per sequence and seed; each run also
@@ -31,7 +33,7 @@ Result folders are reused (an interrupted experiment continues); delete them to 
 
 Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism clips sessions heldout]
            [--source ../shared/data/cmu/13_29.amc] [--start 20] [--duration 10]
-           [--seeds 0 1 2] [--smooth-windows 3 5] [--presets bihs ...]
+           [--seeds 0 1 2] [--smooth-windows 3 5] [--presets bihs ...] [--preset bihs]
 """
 from __future__ import annotations
 
@@ -166,6 +168,9 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=10.0, help="clip length (s)")
     ap.add_argument("--presets", nargs="+", help=f"samplers to compare (default: {' '.join(SAMPLERS)}; "
                     "bihs for sessions and heldout)")
+    ap.add_argument("--preset", default="bihs",
+                    help="sampler of the cameras, realism and clips experiments (default: %(default)s; "
+                    "another preset writes <experiment>_<preset>/)")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds of the sessions and heldout experiments")
     ap.add_argument("--smooth-windows", nargs="+", type=int, default=[3, 5],
                     help="smoothing windows the sessions and heldout experiments also evaluate (track --smooth W)")
@@ -174,6 +179,12 @@ def main() -> None:
         sys.exit(f"{args.source} not found: this experiment needs the CMU data of ../shared/data/cmu")
     tag = f"{args.source.stem}_{args.start:g}s_{args.duration:g}s"
     fps = 25.0
+    one = args.preset                                  # the cameras, realism and clips experiments'
+    label = "BIHS" if one == "bihs" else one
+
+    def folder(experiment: str) -> str:
+        return experiment if one == "bihs" else f"{experiment}_{one}"
+
     if "samplers" in args.experiments:
         sc = scene(f"{tag}_3cam", args.source, args.start, args.duration, cameras=3)
         rows = [run(sc, OUT / "samplers" / p, p) for p in args.presets or SAMPLERS]
@@ -182,22 +193,22 @@ def main() -> None:
         rows = []
         for n in range(1, 7):
             sc = scene(f"{tag}_{n}cam", args.source, args.start, args.duration, cameras=n)
-            rows.append({**run(sc, OUT / "cameras" / f"{n}cam", "bihs"), "cameras": n})
-        report("cameras", rows, "cameras", f"BIHS with 1-6 cameras, {tag}, noise-free", fps)
+            rows.append({**run(sc, OUT / folder("cameras") / f"{n}cam", one), "cameras": n})
+        report(folder("cameras"), rows, "cameras", f"{label} with 1-6 cameras, {tag}, noise-free", fps)
     if "realism" in args.experiments:
         sc = scene(f"{tag}_3cam_noisy", args.source, args.start, args.duration, cameras=3, jitter=1.0,
                    holes=2.0, blobs=1.0, shadows=True, length_error=5.0, scale_error=5.0)
-        rows = [{**run(sc, OUT / "realism" / "bihs", "bihs"), "scene": "noise + 5 % shape mismatch"}]
-        report("realism", rows, "scene", f"BIHS, {tag}, segmentation noise and 5 % shape mismatch", fps)
+        rows = [{**run(sc, OUT / folder("realism") / one, one), "scene": "noise + 5 % shape mismatch"}]
+        report(folder("realism"), rows, "scene", f"{label}, {tag}, segmentation noise and 5 % shape mismatch", fps)
     if "clips" in args.experiments:
         rows = []
         for stem, start in CLIPS:
             name = f"{stem}_{start:g}s_10s"
             sc = scene(f"{name}_3cam", args.source.with_name(f"{stem}.amc"), start, 10.0, cameras=3)
-            rows.append({**run(sc, OUT / "clips" / name, "bihs"), "clip": name})
+            rows.append({**run(sc, OUT / folder("clips") / name, one), "clip": name})
         n = sum(r["frames"] for r in rows)
         ok = sum(r["frac_max_le_100"] * r["frames"] for r in rows)
-        report("clips", rows, "clip", f"BIHS on {len(rows)} CMU clips, 3 cameras, noise-free: "
+        report(folder("clips"), rows, "clip", f"{label} on {len(rows)} CMU clips, 3 cameras, noise-free: "
                f"{100 * ok / n:.1f} % of all {n} frames with max <= 100 mm", fps)
     if "sessions" in args.experiments or "heldout" in args.experiments:
         args.presets = args.presets or ["bihs"]
