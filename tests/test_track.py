@@ -125,10 +125,10 @@ def test_gaussian_noise_has_the_requested_covariance():
     g = torch.Generator().manual_seed(3)
     A = torch.randn(3, 3, generator=g, dtype=torch.float64)
     cov = A @ A.T
-    cov[2] = cov[:, 2] = 0.0            # singular, as a collapsed particle set can be ...
-    cov[2, 2] = 1e-4                    # ... plus the floor the samplers add
+    cov[2] = cov[:, 2] = 0.0            # a parameter of sigma 0, which no particle moves
     z = gaussian_noise(200_000, cov, g)
     assert torch.allclose(z.T @ z / len(z), cov, atol=0.03 * float(cov.abs().max()))
+    assert torch.equal(z[:, 2], torch.zeros(len(z), dtype=torch.float64))
 
 
 @pytest.mark.parametrize("elitist", [True, False])
@@ -513,15 +513,19 @@ def test_bihs_tracks_the_builtin_scene(scene, model, space):
     assert np.mean(errs) < 0.04
 
 
-@pytest.mark.parametrize("preset", ["bihs", "bihs_swivel", "apf", "apf_vsd", "apf_csd", "bihs_csd"])
-def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, space, preset):
+@pytest.mark.parametrize("preset,dof", [("bihs", "tracking"), ("bihs_swivel", "tracking"), ("apf", "tracking"),
+                                        ("apf_vsd", "tracking"), ("apf_csd", "tracking"), ("bihs_csd", "tracking"),
+                                        ("apf_csd", "full")])
+def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, spaces, preset, dof):
     """Stages without adaptive sample sets run all their layers in one numba call
     (layer_kernels.anneal_layers); the one-layer-at-a-time path (torch resampling arithmetic,
     weighted covariances and Cholesky factors around the scoring kernel) is its oracle: the
     same random numbers give the same particle sets and evaluation counts (with scaled diffusion
-    the poses to rounding: the two paths sum the covariances in different orders)."""
+    the poses to rounding: the two paths sum the covariances in different orders).  The full
+    d.o.f. set has parameters of sigma 0, which no particle moves (zero variance in CSD)."""
     from torchmocap.track.sampler import Sampler
     from torchmocap.track.tracker import FrameScore
+    space = spaces[dof]
     sc = read_scene(scene)
     cfg = load_sampler(preset, space).scaled(0.25)
     tr = Tracker(sc.cameras, model, space, cfg, sc.fps, sc.poses[0], seed=0)

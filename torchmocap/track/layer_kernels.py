@@ -125,7 +125,8 @@ def set_diffusion(x, log_w, cols, z, sig, factor, floor_ratio, mode, noise, scal
     covariance-scaled (2) diffusion, thesis 4.4.1.1, as the sampler's layer-by-layer path
     draws it: C = ``factor`` x the weighted covariance of the set's diffused parameters +
     diag((``floor_ratio`` x ``sig``)^2); mode 1 writes noise = z, scale = sqrt(diag C), mode 2
-    noise = z L^T with L the Cholesky factor of C (L L^T = C), scale = 1.
+    noise = z L^T with L the Cholesky factor of C (L L^T = C; rows and columns of zero variance,
+    parameters of sigma 0 that no particle moves, left out: they get no noise), scale = 1.
 
     Args:
         x: ``(N0, D)`` the set before the layer; log_w: ``(N0,)`` its normalised log weights.
@@ -171,7 +172,13 @@ def set_diffusion(x, log_w, cols, z, sig, factor, floor_ratio, mode, noise, scal
             scale[a] = math.sqrt(C[a, a])
         noise[:] = z
         return
-    L = np.linalg.cholesky(C)
+    keep = np.array([a for a in range(d) if C[a, a] > 0.0], np.int64)   # sigma-0 parameters stay put
+    L = np.zeros((d, d))
+    if keep.shape[0] > 0:
+        Lk = np.linalg.cholesky(C[keep][:, keep])
+        for i in range(keep.shape[0]):
+            for j in range(i + 1):
+                L[keep[i], keep[j]] = Lk[i, j]
     for i in range(n):
         for a in range(d):
             t = 0.0

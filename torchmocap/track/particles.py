@@ -75,11 +75,15 @@ def weighted_covariance(x: torch.Tensor, log_w: torch.Tensor) -> torch.Tensor:
 
 
 def gaussian_noise(n: int, cov: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    """``(n, D)`` samples of N(0, cov) for a positive definite ``cov (D, D)`` (the samplers add a
-    floor to a set's covariance): standard normal draws times the Cholesky factor L, L L^T = cov.
-    Thesis eqs 4.35-4.37 factor cov by its eigendecomposition; every factor A with A A^T = cov
-    draws the same distribution, and the Cholesky factor is unique, so the fused numba path
-    (:func:`.layer_kernels.set_diffusion`) turns the same draws into the same samples."""
-    L = torch.linalg.cholesky(cov)
+    """``(n, D)`` samples of N(0, cov): standard normal draws times the Cholesky factor L,
+    L L^T = cov.  Dimensions of zero variance (parameters the motion model does not move, sigma
+    0, in which every particle agrees) get no noise; ``cov`` must be positive definite over the
+    others (the samplers add a floor to a set's covariance).  Thesis eqs 4.35-4.37 factor cov by
+    its eigendecomposition; every factor A with A A^T = cov draws the same distribution, and the
+    Cholesky factor is unique, so the fused numba path (:func:`.layer_kernels.set_diffusion`)
+    turns the same draws into the same samples."""
+    keep = (cov.diagonal() > 0).nonzero()[:, 0]
+    L = torch.zeros_like(cov)
+    L[keep[:, None], keep[None, :]] = torch.linalg.cholesky(cov[keep][:, keep])
     z = torch.randn(n, cov.shape[0], generator=generator, dtype=torch.float64)
     return z @ L.T
