@@ -522,7 +522,8 @@ def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, spaces, pre
     weighted covariances and Cholesky factors around the scoring kernel) is its oracle: the
     same random numbers give the same particle sets and evaluation counts (with scaled diffusion
     the poses to rounding: the two paths sum the covariances in different orders).  The full
-    d.o.f. set has parameters of sigma 0, which no particle moves (zero variance in CSD)."""
+    d.o.f. set has parameters of sigma 0, which stay put; here they differ between the
+    incoming particles, as after informed predictions."""
     from torchmocap.track.sampler import Sampler
     from torchmocap.track.tracker import FrameScore
     space = spaces[dof]
@@ -530,7 +531,11 @@ def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, spaces, pre
     cfg = load_sampler(preset, space).scaled(0.25)
     tr = Tracker(sc.cameras, model, space, cfg, sc.fps, sc.poses[0], seed=0)
     obs = tr.renderer.observe(sc.foreground(3))
-    start = ParticleSet.uniform(space.from_full(sc.poses[2:3].double()).repeat(5, 1))
+    start = space.from_full(sc.poses[2:3].double()).repeat(5, 1)
+    still = tr.sampler.sigma == 0
+    start[:, still] += 0.05 * torch.randn(5, int(still.sum()), generator=torch.Generator().manual_seed(1),
+                                          dtype=torch.float64)
+    start = ParticleSet.uniform(space.clamp(start))
     fused = FrameScore(tr, obs)
     layered = FrameScore(tr, obs)
     layered.fused_args = None                      # the sampler then runs layer by layer
@@ -543,6 +548,8 @@ def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, spaces, pre
         assert torch.equal(a.x, b.x)
     else:
         assert torch.allclose(a.x, b.x, rtol=0, atol=1e-12)
+    rows = {tuple(r) for r in start.x[:, still].tolist()}
+    assert {tuple(r) for r in a.x[:, still].tolist()} <= rows         # sigma-0 parameters not diffused
 
 
 def _interrupted_run(monkeypatch, scene, out, opts, at_call: int, run=track) -> None:

@@ -124,9 +124,10 @@ def set_diffusion(x, log_w, cols, z, sig, factor, floor_ratio, mode, noise, scal
     """The diffusion of one layer after a stage's first with variance- (``mode`` 1) or
     covariance-scaled (2) diffusion, thesis 4.4.1.1, as the sampler's layer-by-layer path
     draws it: C = ``factor`` x the weighted covariance of the set's diffused parameters +
-    diag((``floor_ratio`` x ``sig``)^2); mode 1 writes noise = z, scale = sqrt(diag C), mode 2
-    noise = z L^T with L the Cholesky factor of C (L L^T = C; rows and columns of zero variance,
-    parameters of sigma 0 that no particle moves, left out: they get no noise), scale = 1.
+    diag((``floor_ratio`` x ``sig``)^2), with the rows and columns of parameters of sigma 0
+    zeroed (they stay put, as under constant diffusion); mode 1 writes noise = z, scale =
+    sqrt(diag C), mode 2 noise = z L^T with L the Cholesky factor of C (L L^T = C; over the
+    parameters of positive sigma, which the floor makes positive definite), scale = 1.
 
     Args:
         x: ``(N0, D)`` the set before the layer; log_w: ``(N0,)`` its normalised log weights.
@@ -167,6 +168,11 @@ def set_diffusion(x, log_w, cols, z, sig, factor, floor_ratio, mode, noise, scal
             C[a, b] *= factor
             C[b, a] = C[a, b]
         C[a, a] = C[a, a] * factor + (floor_ratio * sig[a]) ** 2
+    for a in range(d):                    # parameters of sigma 0 stay put (as with constant diffusion)
+        if sig[a] == 0.0:
+            for b in range(d):
+                C[a, b] = 0.0
+                C[b, a] = 0.0
     if mode == 1:
         for a in range(d):
             scale[a] = math.sqrt(C[a, a])

@@ -207,8 +207,12 @@ class Sampler:
             else:
                 # Alg 4.4 line 6 with Sigma replaced by the set's (co)variance: alpha_m Sigma_{t,m+1}
                 # on the same schedule as the constant diffusion, plus a floor of (r sigma / 2)^2 so
-                # that a collapsed set keeps searching at the finest resolution
+                # that a collapsed set keeps searching at the finest resolution; parameters of
+                # sigma 0 stay put, as they do under constant diffusion
                 cov = cov * shrink ** (2 * k) + torch.diag((0.5 * r * sig) ** 2)
+                still = sig == 0
+                cov[still] = 0.0
+                cov[:, still] = 0.0
                 if cfg.diffusion == "variance":
                     noise, scale = torch.randn(n, d, generator=generator, dtype=torch.float64), cov.diagonal().sqrt()
                 else:
