@@ -552,6 +552,25 @@ def test_fused_annealing_gives_the_layer_by_layer_sets(scene, model, spaces, pre
     assert {tuple(r) for r in a.x[:, still].tolist()} <= rows         # sigma-0 parameters not diffused
 
 
+def test_adaptive_sets_on_a_dof_set_with_parameters_of_sigma_0(scene, model, spaces):
+    """Eqs 4.43-4.46 measure the set's spread in units of sigma over the parameters that move:
+    the full d.o.f. set's parameters of sigma 0 (which made the eigenvalues undefined) are left
+    out, and stay put."""
+    from torchmocap.track.sampler import Sampler
+    from torchmocap.track.tracker import FrameScore
+    space = spaces["full"]
+    sc = read_scene(scene)
+    cfg = load_sampler("bihs_adaptive", space).scaled(0.25)
+    tr = Tracker(sc.cameras, model, space, cfg, sc.fps, sc.poses[0], seed=0)
+    start = ParticleSet.uniform(space.from_full(sc.poses[2:3].double()))
+    still = tr.sampler.sigma == 0
+    assert still.any()
+    out = Sampler(cfg, space, model.parents.tolist(), tr.sampler.sigma).step(
+        start, FrameScore(tr, tr.renderer.observe(sc.foreground(3))), torch.Generator().manual_seed(4))
+    assert torch.isfinite(out.x).all()
+    assert torch.equal(out.x[:, still], start.x[:1, still].expand(len(out), -1))
+
+
 def _interrupted_run(monkeypatch, scene, out, opts, at_call: int, run=track) -> None:
     """Run ``track`` (or ``run``) with Ctrl-C arriving at the ``at_call``-th frame."""
     calls = {"n": 0}

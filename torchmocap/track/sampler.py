@@ -194,7 +194,8 @@ class Sampler:
             if k > 0 and (cfg.adaptive or cfg.diffusion != "constant"):
                 cov = weighted_covariance(cur.x[:, idx], cur.log_w)
             if cfg.adaptive and k > 0:
-                z_lam = torch.linalg.eigvalsh(cov / (sig[:, None] * sig[None, :])).clamp(min=0)
+                mv = sig > 0                          # parameters of sigma 0 have no resolution to reach
+                z_lam = torch.linalg.eigvalsh(cov[mv][:, mv] / (sig[mv, None] * sig[None, mv])).clamp(min=0)
                 spread = float(z_lam.sqrt().mean())                          # eq 4.45 / N
                 if spread < r:                                                # aspired resolution
                     break
