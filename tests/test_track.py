@@ -121,6 +121,49 @@ def test_weighted_covariance_matches_numpy():
     assert np.allclose(weighted_covariance(x, (w / w.sum()).log()).numpy(), ref)
 
 
+def test_weighted_covariance_unwraps_pelvis_rotations():
+    """A set straddling +-pi in a wrapped dimension has the spread of its wrapped offsets, not
+    of its raw values (which would be about pi wide)."""
+    g = torch.Generator().manual_seed(5)
+    x = torch.randn(400, 2, generator=g, dtype=torch.float64) * 0.05
+    x[:, 0] += torch.pi                                   # around +-pi ...
+    x[:, 0] = torch.remainder(x[:, 0] + torch.pi, 2 * torch.pi) - torch.pi   # ... stored wrapped
+    log_w = torch.full((400,), -np.log(400.0), dtype=torch.float64)
+    raw = weighted_covariance(x, log_w)
+    cov = weighted_covariance(x, log_w, torch.tensor([True, False]))
+    assert raw[0, 0] > 5.0                                # the naive variance
+    assert abs(float(cov[0, 0]) - 0.05 ** 2) < 0.3 * 0.05 ** 2 and torch.allclose(cov[1, 1], raw[1, 1])
+
+
+@pytest.mark.parametrize("mode", [1, 2])
+def test_fused_diffusion_matches_the_torch_covariance_and_noise(space, mode):
+    """layer_kernels.set_diffusion against weighted_covariance (pelvis heading straddling +-pi,
+    some weights zero) and, for CSD, gaussian_noise's Cholesky factor on the same draws."""
+    g = torch.Generator().manual_seed(6)
+    n0, n = 80, 50
+    x = space.clamp(torch.randn(n0, space.dim, generator=g, dtype=torch.float64) * 0.1)
+    k = space.names.index("BEC.rt")
+    x[:, k] = torch.remainder(torch.pi + 0.1 * torch.randn(n0, generator=g, dtype=torch.float64) + torch.pi,
+                              2 * torch.pi) - torch.pi
+    log_w = torch.log_softmax(torch.randn(n0, generator=g, dtype=torch.float64) * 2, 0)
+    log_w[:5] = -torch.inf
+    cols = torch.tensor(sorted({k, *torch.randperm(space.dim, generator=g)[:7].tolist()}))
+    sig = torch.rand(len(cols), generator=g, dtype=torch.float64) * 0.1 + 0.01
+    factor, floor = 0.6, 0.05
+    cov = weighted_covariance(x[:, cols], log_w, space.is_pelvis_rotation[cols]) * factor + torch.diag((floor * sig) ** 2)
+    assert cov[cols.tolist().index(k), cols.tolist().index(k)] < 0.1          # unwrapped
+    z = torch.randn(n, len(cols), generator=torch.Generator().manual_seed(7), dtype=torch.float64)
+    noise, scale = np.empty((n, len(cols))), np.empty(len(cols))
+    layer_kernels.set_diffusion(x.numpy(), log_w.numpy(), cols.numpy().astype(np.int64),
+                                space.is_pelvis_rotation.numpy(), z.numpy(), sig.numpy(), factor, floor, mode,
+                                noise, scale)
+    if mode == 1:
+        assert np.allclose(scale, cov.diagonal().sqrt().numpy(), rtol=1e-12) and np.array_equal(noise, z.numpy())
+    else:
+        ref = gaussian_noise(n, cov, torch.Generator().manual_seed(7))
+        assert np.allclose(noise, ref.numpy(), rtol=0, atol=1e-12) and np.all(scale == 1.0)
+
+
 def test_gaussian_noise_has_the_requested_covariance():
     g = torch.Generator().manual_seed(3)
     A = torch.randn(3, 3, generator=g, dtype=torch.float64)

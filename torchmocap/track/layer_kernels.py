@@ -120,7 +120,7 @@ def power_log_weights(errors, beta, out):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True)
-def set_diffusion(x, log_w, cols, z, sig, factor, floor_ratio, mode, noise, scale):  # pragma: no cover - compiled
+def set_diffusion(x, log_w, cols, wrap, z, sig, factor, floor_ratio, mode, noise, scale):  # pragma: no cover - compiled
     """The diffusion of one layer after a stage's first with variance- (``mode`` 1) or
     covariance-scaled (2) diffusion, thesis 4.4.1.1, as the sampler's layer-by-layer path
     draws it: C = ``factor`` x the weighted covariance of the set's diffused parameters +
@@ -131,7 +131,9 @@ def set_diffusion(x, log_w, cols, z, sig, factor, floor_ratio, mode, noise, scal
 
     Args:
         x: ``(N0, D)`` the set before the layer; log_w: ``(N0,)`` its normalised log weights.
-        cols: ``(d,)`` int64 the diffused parameters; z: ``(n, d)`` standard normal draws.
+        cols: ``(d,)`` int64 the diffused parameters; wrap: ``(D,)`` bool, parameters wrapped
+            at +-pi (pelvis rotations), taken as wrapped offsets from the heaviest particle
+            (:func:`~.particles.weighted_covariance`); z: ``(n, d)`` standard normal draws.
         sig: ``(d,)`` the stage's first-layer stds; factor: the schedule's alpha_m (the
             constant diffusion's variance ratio at this layer); floor_ratio: the floor's std
             in units of ``sig``.
@@ -140,25 +142,38 @@ def set_diffusion(x, log_w, cols, z, sig, factor, floor_ratio, mode, noise, scal
     n0 = x.shape[0]
     n, d = z.shape
     m = -np.inf
+    heavy = 0
     for i in range(n0):
-        m = max(m, log_w[i])
+        if log_w[i] > m:
+            m = log_w[i]
+            heavy = i
     w = np.empty(n0)
     tot = 0.0
     for i in range(n0):
         w[i] = math.exp(log_w[i] - m)
         tot += w[i]
+    two_pi = 2.0 * math.pi
+    xs = np.empty((n0, d))                 # the diffused parameters, wrapped ones as offsets
+    for i in range(n0):
+        for a in range(d):
+            v = x[i, cols[a]]
+            if wrap[cols[a]]:
+                ref = x[heavy, cols[a]]
+                t = v - ref + math.pi
+                v = ref + (t - two_pi * math.floor(t / two_pi) - math.pi)
+            xs[i, a] = v
     mu = np.zeros(d)
     for i in range(n0):
         w[i] /= tot
         for a in range(d):
-            mu[a] += w[i] * x[i, cols[a]]
+            mu[a] += w[i] * xs[i, a]
     C = np.zeros((d, d))
     dev = np.empty(d)
     for i in range(n0):
         if w[i] == 0.0:
             continue
         for a in range(d):
-            dev[a] = x[i, cols[a]] - mu[a]
+            dev[a] = xs[i, a] - mu[a]
         for a in range(d):
             wa = w[i] * dev[a]
             for b in range(a + 1):
@@ -236,7 +251,8 @@ def anneal_layers(x_prev, log_w_prev, err_prev, u0, noise, cols, scale, mode, sh
         elite = np.argmin(e_cur) if elitist else -1
         x = np.empty((n, D))
         if k > 0 and mode > 0:
-            set_diffusion(x_cur, w_cur, cols, noise[k], scale[0], shrink ** (2 * k), floor_ratio, mode, z_k, s_k)
+            set_diffusion(x_cur, w_cur, cols, wrap, noise[k], scale[0], shrink ** (2 * k), floor_ratio, mode,
+                          z_k, s_k)
             propagate(x_cur, w_cur, u0[k], z_k, cols, s_k, elite, lo, hi, wrap, x)
         else:
             propagate(x_cur, w_cur, u0[k], noise[k], cols, scale[k], elite, lo, hi, wrap, x)

@@ -65,10 +65,15 @@ def systematic_resample(log_w: torch.Tensor, n: int, generator: torch.Generator)
     return torch.searchsorted(c, u).clamp_(max=len(w) - 1)
 
 
-def weighted_covariance(x: torch.Tensor, log_w: torch.Tensor) -> torch.Tensor:
+def weighted_covariance(x: torch.Tensor, log_w: torch.Tensor, wrap: torch.Tensor | None = None) -> torch.Tensor:
     """``(D, D)`` covariance of ``x (N, D)`` under the normalised weights (eq 4.33 with the
-    weights of the set, i.e. the covariance of the set after resampling)."""
+    weights of the set, i.e. the covariance of the set after resampling).  Dimensions flagged
+    in ``wrap (D,)`` (pelvis rotations, which wrap at +-pi) are taken as offsets from the
+    heaviest particle, wrapped: a set straddling +-pi keeps its true spread."""
     w = torch.softmax(log_w, 0)
+    if wrap is not None and bool(wrap.any()):
+        ref = x[int(torch.argmax(log_w))]
+        x = torch.where(wrap, ref + wrap_angle(x - ref), x)
     mu = (w[:, None] * x).sum(0)
     d = x - mu
     return (w[:, None] * d).T @ d

@@ -192,7 +192,7 @@ class Sampler:
             n = N
             cov = None
             if k > 0 and (cfg.adaptive or cfg.diffusion != "constant"):
-                cov = weighted_covariance(cur.x[:, idx], cur.log_w)
+                cov = weighted_covariance(cur.x[:, idx], cur.log_w, self.wrap[idx])
             if cfg.adaptive and k > 0:
                 mv = sig > 0                          # parameters of sigma 0 have no resolution to reach
                 z_lam = torch.linalg.eigvalsh(cov[mv][:, mv] / (sig[mv, None] * sig[None, mv])).clamp(min=0)
