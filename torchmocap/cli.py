@@ -263,8 +263,8 @@ def _parser() -> argparse.ArgumentParser:
                    "flagged retried/proposed/recovered in stats.csv; on real footage bihs does better), "
                    "bihs_refine (bihs_robust with one more run on each frame searched again, flagged "
                    "refined: lower mean errors at up to a third more evaluations), bihs_csd (bihs_robust "
-                   "with covariance-scaled diffusion: lower mean errors on clean masks, 5-15 %% longer "
-                   "frames), bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s; on real "
+                   "with covariance-scaled diffusion: lower mean errors on clean masks, about as fast), "
+                   "bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s; on real "
                    "footage use bihs)")
     t.add_argument("--presets-file", help="another presets YAML file (same format)")
     t.add_argument("--dof-set", default="tracking", help="d.o.f. set to track (default: %(default)s)")

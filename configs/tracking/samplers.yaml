@@ -201,10 +201,10 @@ presets:
     <<: *robust
     description: the default of `torchmocap track` - bihs_robust with covariance-scaled
       diffusion (4.4.1.1) after every stage's first layer; lower mean joint errors than
-      bihs_robust on the CMU kicks (13.1 against 17.3 mm, seeds 0-9), the whole sessions, the
-      8 CMU clips and the demo scene at about as many evaluations per frame, more frames
-      within 100 mm on the kicks and about as many elsewhere, and 5-15 % longer frames
-      (see the README); on real footage bihs does better
+      bihs_robust on the CMU kicks (11.9 against 17.3 mm, seeds 0-9), the whole sessions
+      (10.7 against 15.9 mm, seeds 0-2), the 8 CMU clips and the demo scene at about as many
+      evaluations per frame, more frames within 100 mm on the kicks and the sessions and
+      about as many elsewhere (see the README); on real footage bihs does better
     diffusion: covariance
 
   bihs_thesis:
