@@ -37,6 +37,13 @@ DIFFUSION_MODES = ("constant", "variance", "covariance")
 
 
 @nb.njit(cache=True)
+def wrap_pi(v):  # pragma: no cover - compiled
+    """An angle wrapped into [-pi, pi) (:func:`~torchmocap.body.rotations.wrap_angle`)."""
+    v = v + math.pi
+    return v - 2.0 * math.pi * math.floor(v / (2.0 * math.pi)) - math.pi
+
+
+@nb.njit(cache=True)
 def propagate(x_prev, log_w, u0, noise, cols, scale, elite, lo, hi, wrap, out):  # pragma: no cover - compiled
     """Resample, diffuse and clamp one layer's particles.
 
@@ -77,13 +84,11 @@ def propagate(x_prev, log_w, u0, noise, cols, scale, elite, lo, hi, wrap, out): 
     if elite >= 0:
         for a in range(dim):
             out[0, a] = x_prev[elite, a]
-    two_pi = 2.0 * math.pi
     for k in range(n):
         for a in range(dim):
             v = out[k, a]
             if wrap[a]:
-                v = v + math.pi
-                v = v - two_pi * math.floor(v / two_pi) - math.pi
+                v = wrap_pi(v)
             out[k, a] = min(max(v, lo[a]), hi[a])
 
 
@@ -152,15 +157,12 @@ def set_diffusion(x, log_w, cols, wrap, z, sig, factor, floor_ratio, mode, noise
     for i in range(n0):
         w[i] = math.exp(log_w[i] - m)
         tot += w[i]
-    two_pi = 2.0 * math.pi
     xs = np.empty((n0, d))                 # the diffused parameters, wrapped ones as offsets
     for i in range(n0):
         for a in range(d):
             v = x[i, cols[a]]
             if wrap[cols[a]]:
-                ref = x[heavy, cols[a]]
-                t = v - ref + math.pi
-                v = ref + (t - two_pi * math.floor(t / two_pi) - math.pi)
+                v = x[heavy, cols[a]] + wrap_pi(v - x[heavy, cols[a]])
             xs[i, a] = v
     mu = np.zeros(d)
     for i in range(n0):
