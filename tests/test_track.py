@@ -328,6 +328,12 @@ def test_swivel_jumps_turn_one_pair_of_the_chosen_particles(space):
     sampler._jump(z, torso, g)
     assert not z.any() and torch.equal(torch.rand(1, generator=g),
                                        torch.rand(1, generator=torch.Generator().manual_seed(3)))
+    sigma = space.sigma(25.0).clone()
+    sigma[stage.params[pairs[0][1]]] = 0.0          # UAL.rt no longer moves: its pair never jumps
+    still = Sampler(cfg, space, BodyModel().parents.tolist(), sigma)
+    z = torch.zeros(n, d, dtype=torch.float64)
+    still._jump(z, stage, torch.Generator().manual_seed(2))
+    assert torch.isfinite(z).all() and not z.any()
 
 
 def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):

@@ -134,7 +134,8 @@ class Sampler:
     def _plan(self, stage: AnnealStage) -> tuple:
         """A stage's constants, computed once: ``(idx, cols, sig, shrink, scales, jumps)`` with
         ``scales (M, d)`` the constant diffusion's stds per layer and ``jumps (P, 2)`` the
-        positions in ``cols`` of the stage's swivel pairs (config ``jump_pairs``)."""
+        positions in ``cols`` of the stage's swivel pairs (config ``jump_pairs``; not those with
+        a parameter of sigma 0, which no diffusion moves)."""
         plan = self._plans.get(id(stage))            # stages live as long as the config holds them
         if plan is None:
             cfg = self.config
@@ -146,7 +147,8 @@ class Sampler:
                 shrink = r ** (1.0 / M)                                       # eq 4.42
             scales = np.stack([(sig * shrink ** k).numpy() for k in range(M)])
             pos = {i: j for j, i in enumerate(stage.params)}
-            jumps = np.array([(pos[a], pos[b]) for a, b in cfg.jump_pairs if a in pos and b in pos],
+            moves = {i for i in stage.params if self.sigma[i] > 0}     # sigma-0 parameters stay put
+            jumps = np.array([(pos[a], pos[b]) for a, b in cfg.jump_pairs if a in moves and b in moves],
                              np.int64).reshape(-1, 2)
             plan = self._plans[id(stage)] = (idx, idx.numpy().astype(np.int64), sig, shrink, scales, jumps)
         return plan
