@@ -8,12 +8,13 @@ from torchmocap.cli import main
 from torchmocap.io.bvh import read_bvh
 from torchmocap.io.calibration import load_cameras
 from torchmocap.io.poses import load_pose_sequence
+from torchmocap.track.run import TrackOptions
 
 
 def test_demo_writes_everything(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--frames", "20"]) == 0
     text = capsys.readouterr().out
-    assert "tracking" in text and "poses/s" in text
+    assert f"tracking ({TrackOptions().preset}, " in text and "poses/s" in text
     seq = load_pose_sequence(tmp_path / "demo_poses.npz")
     assert seq.poses.shape == (20, 87)
     assert read_bvh(tmp_path / "demo.bvh").n_frames == 20

@@ -37,8 +37,9 @@ def demo(out: str | Path = "demo_output", frames: int = 75, fps: float = 25.0,
          n_cameras: int = 3, progress: bool = True) -> dict:
     """Pose the mean body through the built-in motion; write a pose file, BVH, TUM-kitchen CSV,
     a GLB mesh of the middle frame and a contact sheet of the body seen by a virtual rig; render
-    the motion as a synthetic scene and track it with BIHS (overlay video, BVH, error plot).
-    Returns figures (FK throughput, stature) and the written paths."""
+    the motion as a synthetic scene and track it with the default preset of ``track`` (a BIHS
+    variant; overlay video, BVH, error plot).  Returns figures (FK throughput, stature), the
+    preset's name and the written paths."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -96,7 +97,7 @@ def demo(out: str | Path = "demo_output", frames: int = 75, fps: float = 25.0,
     paths["overlay video"] = out / "track" / "overlay.mp4"
     paths["error plot"] = out / "track" / "errors.png"
     return {"paths": paths, "fk_poses_per_s": rate, "height_m": float(np.ptp(verts[:, 2])),
-            "frames": frames, "tracked": tracked, **scene}
+            "frames": frames, "tracked": tracked, "preset": tracked.preset, **scene}
 
 
 def _demo_scene(root: Path, poses: torch.Tensor, model: BodyModel, fps: float, n_cameras: int,

@@ -21,7 +21,8 @@ def _parser() -> argparse.ArgumentParser:
                        "short motion, writes pose file, BVH, TUM-kitchen CSV, a GLB mesh, a "
                        "contact sheet of the body seen from a virtual 3-camera rig and a synthetic "
                        "scene (foreground masks + ground truth), checks that the ground truth "
-                       "scores zero shape error, tracks the scene with BIHS (overlay video, BVH, "
+                       "scores zero shape error, tracks the scene with the default preset of `track` (a BIHS "
+                       "variant; overlay video, BVH, "
                        "error plot) and prints forward-kinematics and particle-scoring throughput, "
                        "tracking speed and joint errors.")
     d.add_argument("--out", default="demo_output", help="output folder (default: %(default)s)")
@@ -481,7 +482,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"particles {r['particle_error_median']:,.0f} px")
             s = r["tracked"]
             from .evaluate.metrics import ErrorSummary
-            print(f"tracking (BIHS, {s.evaluations_per_frame:,.0f} particle evaluations/frame): "
+            print(f"tracking ({r['preset']}, {s.evaluations_per_frame:,.0f} particle evaluations/frame): "
                   f"{s.seconds_per_frame:.3f} s/frame (median); joint error vs ground truth: "
                   + ErrorSummary(**s.errors).line())
             for k, v in r["paths"].items():

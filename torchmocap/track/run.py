@@ -132,6 +132,8 @@ class TrackSummary:
     #: frames searched again for a poor fit (preset ``recover``), and of them those it improved
     retried: int = 0
     recovered: int = 0
+    #: the sampler preset the frames were tracked with
+    preset: str = ""
 
 
 def _atomic_json(path: Path, data: dict) -> None:
@@ -536,7 +538,7 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
             complete: bool) -> TrackSummary:
     """Write the pose files, statistics, errors and overlay of the finished frames."""
     if not rows:
-        return TrackSummary(out, 0, 0, float("nan"), float("nan"), None, 0)
+        return TrackSummary(out, 0, 0, float("nan"), float("nan"), None, 0, preset=opts.preset)
     poses = torch.tensor([r["pose"] for r in rows], dtype=torch.float64)
     fps = data.fps
     save_pose_sequence(out / "poses.npz", PoseSequence(poses, model.lengths, fps))
@@ -556,7 +558,7 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
     summary = TrackSummary(out, len(rows), 0, float(np.median(secs[1:] if len(secs) > 1 else secs)),
                            float(evals.mean()), None, sum(1 for r in rows if set(r["flags"]) - RECOVERY_FLAGS),
                            mode_summary(rows), sum("retried" in r["flags"] for r in rows),
-                           sum("recovered" in r["flags"] for r in rows))
+                           sum("recovered" in r["flags"] for r in rows), opts.preset)
     if isinstance(data, SceneData):
         from ..evaluate.metrics import joint_errors, summarise
         from ..evaluate.plots import plot_errors
