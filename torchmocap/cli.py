@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from .config import DEFAULT_PRESET
 from .errors import InputError, TorchmocapError
 
 
@@ -256,7 +257,7 @@ def _parser() -> argparse.ArgumentParser:
                        "--resume continues from the last finished frame with the same result.")
     t.add_argument("dataset", help="scene folder or mask folder")
     t.add_argument("out", help="result folder")
-    t.add_argument("--preset", default="bihs_csd",
+    t.add_argument("--preset", default=DEFAULT_PRESET,
                    help="sampler preset of configs/tracking/samplers.yaml: sir, apf, apf_vsd, apf_csd, "
                    "ps, ihs, bihs, bihs_swivel, bihs_robust (bihs with swivel jumps, a final pass over the "
                    "whole state, twice the motion model's sigma for the spine and neck, and a second "
@@ -437,7 +438,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="the sequences are video sequences (scene or mask folders with labels.csv, e.g. from "
                     "`scene --kitchen --labels`): track each first (a work unit of the same engine, into "
                     "OUT/tracks/<sequence>/, resumed on a re-run) and recognise on the tracked poses")
-    kt.add_argument("--preset", default="bihs_csd", help="with --track: sampler preset (default: %(default)s)")
+    kt.add_argument("--preset", default=DEFAULT_PRESET, help="with --track: sampler preset (default: %(default)s)")
     kt.add_argument("--init", default="dataset",
                     help="with --track: initial pose, dataset (scenes) or default (default: %(default)s)")
     kt.add_argument("--environment", action="store_true",

@@ -13,6 +13,10 @@ import yaml
 
 from .errors import FormatError
 
+#: the sampler preset of ``configs/tracking/samplers.yaml`` that ``track``, ``kitchen --track``
+#: and ``demo`` use unless told otherwise
+DEFAULT_PRESET = "bihs_csd"
+
 
 def config_dir() -> Path:
     """The folder holding ``body/``, ``rigs/`` ... configuration files."""

@@ -42,6 +42,7 @@ from tqdm import tqdm
 from ..body.kinematics import BodyModel
 from ..body.pose import PoseSpace, load_dof_set
 from ..body.smoothing import smooth_poses
+from ..config import DEFAULT_PRESET
 from ..errors import FormatError, InputError
 from ..io.masks import open_dataset
 from ..io.poses import PoseSequence, export_bvh, export_kitchen_csv, load_pose_sequence, save_pose_sequence
@@ -81,7 +82,7 @@ class TrackOptions:
     the low_variance control) score their particles (:class:`.tracker.Tracker`).
     """
 
-    preset: str = "bihs_csd"
+    preset: str = DEFAULT_PRESET
     dof_set: str = "tracking"
     init: str = "dataset"
     body: str = "dataset"
