@@ -58,8 +58,9 @@ def test_the_default_proposes_all_four_limbs_and_bad_settings_are_named(tmp_path
     with pytest.raises(InputError, match="not below"):
         limb_of(model, space, cfg.limbs[0][0], cfg.limbs[2][1])
     got = _preset(tmp_path, space, "proposals: {limbs: [[up, low]], draws: 100, keep: 10, lower_draws: 5, "
-                                   "render: 8, share: 0.5}").proposals
-    assert (got.draws, got.keep, got.lower_draws, got.render, got.share) == (100, 10, 5, 8, 0.5)
+                                   "render: 8, share: 0.5, probes: 4, tolerance: 0.02}").proposals
+    assert (got.draws, got.keep, got.lower_draws, got.render, got.share, got.probes, got.tolerance) == \
+        (100, 10, 5, 8, 0.5, 4, 0.02)
     for key, msg in [("proposals: {limbs: [[up, arms]]}", r"proposals\.limbs\[0\].*unknown partition"),
                      ("proposals: {limbs: [up, low]}", r"proposals\.limbs.*\[upper, lower\]"),
                      ("proposals: {limbs: [[up, up]]}", r"proposals\.limbs\[0\].*share parameters"),
@@ -67,6 +68,8 @@ def test_the_default_proposes_all_four_limbs_and_bad_settings_are_named(tmp_path
                      ("proposals: {limbs: [[up, low]], draws: 5, keep: 10}", r"proposals\.keep.*exceed"),
                      ("proposals: {limbs: [[up, low]], keep: 2, lower_draws: 3}", r"proposals\.render.*exceed"),
                      ("proposals: {limbs: [[up, low]], share: 0}", r"proposals\.share.*\(0, 1\]"),
+                     ("proposals: {limbs: [[up, low]], probes: -1}", r"proposals\.probes.*>= 0"),
+                     ("proposals: {limbs: [[up, low]], tolerance: -0.1}", r"proposals\.tolerance.*>= 0"),
                      ("proposals: {limbs: [[up, low]], tries: 3}", r"proposals.*mapping with the key limbs")]:
         with pytest.raises(FormatError, match=msg):
             _preset(tmp_path, space, key)
@@ -197,3 +200,80 @@ def test_the_second_search_of_a_frame_with_a_lost_arm_starts_from_the_proposals(
     (flags, kept, off, n), (flags0, kept0, off0, n0) = results[True], results[False]
     assert flags == ["retried", "proposed", "recovered"] and off < 0.05 and kept < kept0
     assert "proposed" not in flags0 and off0 > 0.05 and n0 + 256 < n < n0 + 256 + 50
+
+
+
+def test_probes_rank_each_upper_draw_with_its_best_lower_draw_as_a_loop_over_draws_does(model, space, cameras):
+    """``probes``: every upper draw is ranked by its own point score plus the best of P lower
+    draws made for it, the best ``keep`` go on, and their best probes compete with their
+    ``lower_draws`` among the candidates.  Checked against the same draws scored one pose at
+    a time (the random numbers drawn in the same order: uppers, probes, lowers)."""
+    from dataclasses import replace
+    from torchmocap.track.limb_proposals import axis_points
+    tr, truth, lost, fg, chain = _lost_arm(model, space, *cameras)
+    P = tr.proposer
+    P.config = cfg = replace(P.config, draws=40, keep=5, lower_draws=6, render=12, probes=3)
+    obs = tr.renderer.observe(fg)
+    limb = P.limbs[0]
+    got = P.candidates(limb, lost, obs, torch.Generator().manual_seed(7))
+
+    maps = P.maps(limb, lost, obs)
+    a, b, c, d = limb.chain
+    lo, hi = space.lower, space.upper
+    g = torch.Generator().manual_seed(7)
+
+    def draws(n, cols):
+        k = torch.tensor(cols)
+        return [lo[k] + (hi[k] - lo[k]) * r for r in torch.rand(n, len(k), generator=g, dtype=torch.float64)]
+
+    def posed(base, cols, values):
+        x = base.clone()
+        x[list(cols)] = values
+        return x
+
+    def upper_score(x):
+        return float(point_scores(P.rig, maps, axis_points(tr.fk(x[None]).translations, a, b))[0])
+
+    def lower_score(x):
+        j = tr.fk(x[None]).translations
+        return float(point_scores(P.rig, maps, torch.cat([axis_points(j, b, c), axis_points(j, c, d)[:, 1::2]], 1))[0])
+
+    uppers = [posed(lost, limb.upper, v) for v in draws(cfg.draws, limb.upper)]
+    probe_values = draws(cfg.draws * cfg.probes, limb.lower)
+    ranked = []
+    for i, x in enumerate(uppers):
+        tries = [posed(x, limb.lower, v) for v in probe_values[i * cfg.probes:(i + 1) * cfg.probes]]
+        scores = [lower_score(t) for t in tries]
+        best = max(range(cfg.probes), key=lambda k: (scores[k], -k))       # the first of equals
+        ranked.append((upper_score(x) + scores[best], upper_score(x), tries[best]))
+    keep = sorted(range(cfg.draws), key=lambda i: -ranked[i][0])[:cfg.keep]     # stable: ties in draw order
+    lower_values = draws(cfg.keep * cfg.lower_draws, limb.lower)
+    pool = [(ranked[i][1] + lower_score(ranked[i][2]), ranked[i][2]) for i in keep]
+    for n, i in enumerate(keep):
+        for v in lower_values[n * cfg.lower_draws:(n + 1) * cfg.lower_draws]:
+            x = posed(uppers[i], limb.lower, v)
+            pool.append((ranked[i][1] + lower_score(x), x))
+    order = sorted(range(len(pool)), key=lambda k: -pool[k][0])[:cfg.render]
+    want = torch.stack([pool[k][1] for k in order])
+    assert torch.equal(got, want)
+    P.config = replace(cfg, probes=0)                 # without probes: the upper draws alone rank
+    assert not torch.equal(P.candidates(limb, lost, obs, torch.Generator().manual_seed(7)), got)
+
+
+def test_a_tolerance_takes_candidates_that_fit_up_to_that_share_worse_than_the_estimate(model, space, cameras):
+    """``tolerance`` t: a limb's best candidate is copied where its shape error is below
+    (1 + t) times the estimate's; with t = 0 only where it fits better."""
+    from dataclasses import replace
+    from torchmocap.track.particles import ParticleSet
+    tr, truth, lost, fg, chain = _lost_arm(model, space, *cameras)
+    obs = tr.renderer.observe(fg)
+    P = tr.proposer
+    cand = P.candidates(P.limbs[0], lost, obs, torch.Generator().manual_seed(0))
+    best = float(tr.renderer.score_poses(cand, tr.fk, obs).total.min())
+    start = ParticleSet.uniform(lost[None].repeat(40, 1))
+    start = ParticleSet(start.x, tr.score(start.x, obs), start.log_w)
+    moved = {}
+    for t in (0.0, 0.05):
+        P.config = replace(P.config, tolerance=t)
+        moved[t] = P.inject(start, lost, best / 1.03, obs, FrameScore(tr, obs), torch.Generator().manual_seed(0))[1]
+    assert moved == {0.0: 0, 0.05: 1}

@@ -48,14 +48,17 @@
 #     flag: refined): a fast frame's search stops short of the fit, and the frames after it
 #     start from there
 #   proposals: {limbs: [[upper, lower], ...], draws: n, keep: k, lower_draws: m, render: r,
-#     share: q}  limb proposals from the silhouettes for the second search (ours, needs
-#     `recover`): per limb, n draws of the `upper` partition's parameters within the joint
-#     limits (the rest of the body at the estimate) are ranked by how many points of the upper
-#     segment's axis fall on the foreground in every camera (twice on foreground the rest of
-#     the body leaves uncovered), the best k draw the `lower` partition m times each, ranked by
-#     the lower segments' points, and the best r are rendered; where the best of them fits
-#     better than the estimate, a share q of the particles takes its limb before the second
-#     search (stats.csv flag: proposed).  Defaults 3000, 30, 150, 64, 0.3
+#     share: q, probes: p, tolerance: t}  limb proposals from the silhouettes for the second
+#     search (ours, needs `recover`): per limb, n draws of the `upper` partition's parameters
+#     within the joint limits (the rest of the body at the estimate) are ranked by how many
+#     points of the upper segment's axis fall on the foreground in every camera (twice on
+#     foreground the rest of the body leaves uncovered; with p > 0, plus the best of p draws of
+#     the `lower` partition for it, ranked as below: an upper arm in front of the torso scores
+#     alike everywhere), the best k draw the `lower` partition m times each, ranked by the lower
+#     segments' points, and the best r are rendered; where the best of them fits better than the
+#     estimate (or worse by at most the share t of its shape error), a share q of the particles
+#     takes its limb before the second search (stats.csv flag: proposed).  Defaults 3000, 30,
+#     150, 64, 0.3, 0, 0
 
 # Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
 # couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.
@@ -200,12 +203,15 @@ presets:
   bihs_csd:
     <<: *robust
     description: the default of `torchmocap track` - bihs_robust with covariance-scaled
-      diffusion (4.4.1.1) after every stage's first layer; lower mean joint errors than
-      bihs_robust on the CMU kicks (11.9 against 17.3 mm, seeds 0-9), the whole sessions
-      (10.7 against 15.9 mm, seeds 0-2), the 8 CMU clips and the demo scene at about as many
-      evaluations per frame, more frames within 100 mm on the kicks and the sessions and
-      about as many elsewhere (see the README); on real footage bihs does better
+      diffusion (4.4.1.1) after every stage's first layer, and limb proposals whose upper
+      segments are ranked with 8 probes of the lower ones each and taken where they fit up to
+      5 % worse than the estimate (an arm in front of the torso); lower mean joint errors than
+      bihs_robust on the CMU kicks, the whole sessions, the 8 CMU clips and the demo scene at
+      about as many evaluations per frame, more frames within 100 mm on the kicks and the
+      sessions and about as many elsewhere (see the README); on real footage bihs does better
     diffusion: covariance
+    proposals: {limbs: [[upper_arm_L, forearm_L], [upper_arm_R, forearm_R], [thigh_L, shank_L],
+                        [thigh_R, shank_R]], probes: 8, tolerance: 0.05}
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41

@@ -58,9 +58,10 @@ class BranchStage:
 class ProposalConfig:
     """Limb proposals for the second search (preset key ``proposals``, see
     :mod:`.limb_proposals`): ``limbs`` as (upper, lower) reduced indices; per limb ``draws``
-    upper segments, of which the best ``keep`` draw ``lower_draws`` lower ones each, the best
-    ``render`` candidates are rendered, and a share ``share`` of the particles takes the best
-    where it fits better than the estimate."""
+    upper segments, each ranked with the best of ``probes`` lower draws made for it (0: by its
+    own segment alone), of which the best ``keep`` draw ``lower_draws`` lower ones each, the
+    best ``render`` candidates are rendered, and a share ``share`` of the particles takes the
+    best where its shape error is below ``1 + tolerance`` times the estimate's."""
 
     limbs: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]
     draws: int = 3000
@@ -68,6 +69,8 @@ class ProposalConfig:
     lower_draws: int = 150
     render: int = 64
     share: float = 0.3
+    probes: int = 0
+    tolerance: float = 0.0
 
     @property
     def evaluations(self) -> int:
@@ -389,7 +392,7 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
 def _proposals(spec, resolve, fail) -> ProposalConfig | None:
     """The preset key ``proposals`` (see :class:`ProposalConfig`); limbs of which the d.o.f. set
     lacks the upper or the lower parameters are left out (None if all are)."""
-    keys = ("limbs", "draws", "keep", "lower_draws", "render", "share")
+    keys = ("limbs", "draws", "keep", "lower_draws", "render", "share", "probes", "tolerance")
     if not isinstance(spec, dict) or set(spec) - set(keys) or "limbs" not in spec:
         fail(f"proposals must be a mapping with the key limbs and optionally {', '.join(keys[1:])}", "proposals")
     items = spec["limbs"]
@@ -415,7 +418,14 @@ def _proposals(spec, resolve, fail) -> ProposalConfig | None:
     if counts["render"] > counts["keep"] * counts["lower_draws"]:
         fail(f"proposals.render ({counts['render']}) cannot exceed keep x lower_draws "
              f"({counts['keep'] * counts['lower_draws']})", "proposals.render")
+    probes = spec.get("probes", defaults.probes)
+    if not isinstance(probes, int) or isinstance(probes, bool) or probes < 0:
+        fail(f"proposals.probes must be an integer >= 0, got {probes!r}", "proposals.probes")
+    tolerance = spec.get("tolerance", defaults.tolerance)
+    if not isinstance(tolerance, (int, float)) or isinstance(tolerance, bool) or tolerance < 0:
+        fail(f"proposals.tolerance must be a number >= 0, got {tolerance!r}", "proposals.tolerance")
     share = spec.get("share", defaults.share)
     if not isinstance(share, (int, float)) or isinstance(share, bool) or not 0 < share <= 1:
         fail(f"proposals.share must be in (0, 1], got {share!r}", "proposals.share")
-    return ProposalConfig(tuple(limbs), share=float(share), **counts) if limbs else None
+    return ProposalConfig(tuple(limbs), share=float(share), probes=probes, tolerance=float(tolerance),
+                          **counts) if limbs else None

@@ -9,12 +9,17 @@ it again; the silhouettes, though, show where it is.  For every limb of the pres
    are drawn uniformly within the joint limits, the rest of the body held at the estimate, and
    each draw is scored by where its axis (points at 1/4 .. 4/4 of the segment) projects: +1 per
    camera and point on the foreground, +1 more where that foreground is not already covered by
-   the rest of the body (a ``point score``, no rendering);
+   the rest of the body (a ``point score``, no rendering).  With ``probes`` P > 0 each draw is
+   ranked by that score plus the best of P lower draws made for it (scored as in step 2): an
+   upper arm in front of the torso scores alike in every direction, and only its forearm,
+   sticking out in some camera, tells the directions apart;
 2. the best draws keep their upper segment and draw the lower parameters (the upper torsion,
-   the forearm or shank and foot), scored the same way on the lower and end segments;
+   the forearm or shank and foot), scored the same way on the lower and end segments (with
+   probes, each kept draw's best probe joins its lower draws);
 3. the best combined candidates are rendered with the whole body; the best of them, where it
-   fits better than the estimate, is copied into a share of the particles (its limb's
-   parameters only) before the second search of the frame (``recover``) starts.
+   fits better than the estimate (or worse by at most the share ``tolerance`` of the
+   estimate's shape error), is copied into a share of the particles (its limb's parameters
+   only) before the second search of the frame (``recover``) starts.
 
 Points are part origins of the body model: a limb's chain is the deepest part its upper
 parameters rotate (``OAL``, ``OSL``) and the three parts below it (``UAL``, ``HAL``, ``FIL``).
@@ -146,19 +151,32 @@ class LimbProposer:
             x[:, k] = lo[k] + (hi[k] - lo[k]) * torch.rand(len(x), len(k), generator=generator, dtype=torch.float64)
             return x
 
+        def lower_scores(x: torch.Tensor) -> torch.Tensor:
+            j = self.fk(x).translations
+            return point_scores(self.rig, maps, torch.cat([axis_points(j, b, c), axis_points(j, c, d)[:, 1::2]], 1))
+
         xa = draw(estimate[None].repeat(cfg.draws, 1), limb.upper)
         sa = point_scores(self.rig, maps, axis_points(self.fk(xa).translations, a, b))
-        keep = torch.argsort(sa, descending=True, stable=True)[:cfg.keep]
+        rank, probes = sa, None
+        if cfg.probes:                   # each upper draw ranked with the best of a few lower draws
+            xp = draw(xa.repeat_interleave(cfg.probes, 0), limb.lower)
+            sp = lower_scores(xp).view(cfg.draws, cfg.probes)
+            best = sp.argmax(1)
+            rank = sa + sp.max(1).values
+            probes = xp.view(cfg.draws, cfg.probes, -1)[torch.arange(cfg.draws), best]
+        keep = torch.argsort(rank, descending=True, stable=True)[:cfg.keep]
         xb = draw(xa[keep].repeat_interleave(cfg.lower_draws, 0), limb.lower)
-        j = self.fk(xb).translations
-        lower = torch.cat([axis_points(j, b, c), axis_points(j, c, d)[:, 1::2]], 1)
-        sb = sa[keep].repeat_interleave(cfg.lower_draws) + point_scores(self.rig, maps, lower)
+        sb = sa[keep].repeat_interleave(cfg.lower_draws)
+        if probes is not None:           # the kept draws' best probes compete as well
+            xb, sb = torch.cat([probes[keep], xb]), torch.cat([sa[keep], sb])
+        sb = sb + lower_scores(xb)
         return xb[torch.argsort(sb, descending=True, stable=True)[:cfg.render]]
 
     def inject(self, particles: ParticleSet, estimate: torch.Tensor, error: float, obs: ForegroundObservation,
                score, generator: torch.Generator) -> tuple[ParticleSet, int]:
         """``particles`` with, for every limb whose best rendered candidate fits better than
-        ``estimate (D,)`` (shape error ``error`` at full resolution), that candidate's limb
+        ``estimate (D,)`` (shape error ``error`` at full resolution; with the ``tolerance`` t,
+        an error below (1 + t) ``error``), that candidate's limb
         parameters copied into each particle with probability ``share``, those particles scored
         again with ``score`` (the frame's :class:`~.tracker.FrameScore`, which also counts the
         candidates' renders) so that the search's elitism can keep the best of them (with a
@@ -170,7 +188,7 @@ class LimbProposer:
             errors = self.renderer.score_poses(cand, self.fk, obs).total.double()
             score.count(len(cand))
             k = int(torch.argmin(errors))
-            if float(errors[k]) < error:
+            if float(errors[k]) < error * (1.0 + self.config.tolerance):
                 better.append((torch.tensor(limb.upper + limb.lower), cand[k]))
         if not better:
             return particles, 0
