@@ -352,7 +352,11 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert refine.recover_refine == 1 and "refined by up to 1 more run" in refine.summary()
     default = load_sampler(TrackOptions().preset, space)     # bihs_robust with covariance-scaled diffusion
     assert default.name == "bihs_csd" and default.diffusion == "covariance" and robust.diffusion == "constant"
-    assert replace(default, name=robust.name, description=robust.description, diffusion="constant") == robust
+    assert (default.proposals.probes, default.proposals.tolerance) == (8, 0.05)      # and probing proposals
+    assert (robust.proposals.probes, robust.proposals.tolerance) == (0, 0.0)
+    assert replace(default, name=robust.name, description=robust.description, diffusion="constant",
+                   proposals=robust.proposals) == robust
+    assert replace(default.proposals, probes=0, tolerance=0.0) == robust.proposals
     for recover, msg in [("{ratio: 0.5}", r"recover\.ratio.*0 \(off\) or >= 1"),
                          ("{ratio: 1.5, window: 0}", r"recover\.window.*positive"),
                          ("{ratio: 1.5, std: -1}", r"recover\.std.*positive"),
