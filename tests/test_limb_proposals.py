@@ -202,7 +202,6 @@ def test_the_second_search_of_a_frame_with_a_lost_arm_starts_from_the_proposals(
     assert "proposed" not in flags0 and off0 > 0.05 and n0 + 256 < n < n0 + 256 + 50
 
 
-
 def test_probes_rank_each_upper_draw_with_its_best_lower_draw_as_a_loop_over_draws_does(model, space, cameras):
     """``probes``: every upper draw is ranked by its own point score plus the best of P lower
     draws made for it, the best ``keep`` go on, and their best probes compete with their
