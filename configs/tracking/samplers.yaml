@@ -184,8 +184,8 @@ presets:
             fraction: 0.1, size: 1.5708}
     recover: &robust_recover {ratio: 1.3, window: 50, std: 2.0, residual: 40, width: 5}
     sigma: {spine: 2, neck: 2}
-    proposals: {limbs: [[upper_arm_L, forearm_L], [upper_arm_R, forearm_R], [thigh_L, shank_L],
-                        [thigh_R, shank_R]]}
+    proposals: &robust_proposals {limbs: [[upper_arm_L, forearm_L], [upper_arm_R, forearm_R],
+                                          [thigh_L, shank_L], [thigh_R, shank_R]]}
     stages:
       - *first
       - *legs
@@ -210,8 +210,7 @@ presets:
       about as many evaluations per frame, more frames within 100 mm on the kicks and the
       sessions and about as many elsewhere (see the README); on real footage bihs does better
     diffusion: covariance
-    proposals: {limbs: [[upper_arm_L, forearm_L], [upper_arm_R, forearm_R], [thigh_L, shank_L],
-                        [thigh_R, shank_R]], probes: 8, tolerance: 0.05}
+    proposals: {<<: *robust_proposals, probes: 8, tolerance: 0.05}
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41

@@ -166,10 +166,9 @@ class LimbProposer:
             probes = xp.view(cfg.draws, cfg.probes, -1)[torch.arange(cfg.draws), best]
         keep = torch.argsort(rank, descending=True, stable=True)[:cfg.keep]
         xb = draw(xa[keep].repeat_interleave(cfg.lower_draws, 0), limb.lower)
-        sb = sa[keep].repeat_interleave(cfg.lower_draws)
-        if probes is not None:           # the kept draws' best probes compete as well
-            xb, sb = torch.cat([probes[keep], xb]), torch.cat([sa[keep], sb])
-        sb = sb + lower_scores(xb)
+        sb = sa[keep].repeat_interleave(cfg.lower_draws) + lower_scores(xb)
+        if probes is not None:           # the kept draws' best probes compete as well, as ranked
+            xb, sb = torch.cat([probes[keep], xb]), torch.cat([rank[keep], sb])
         return xb[torch.argsort(sb, descending=True, stable=True)[:cfg.render]]
 
     def inject(self, particles: ParticleSet, estimate: torch.Tensor, error: float, obs: ForegroundObservation,
