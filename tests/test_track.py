@@ -716,6 +716,24 @@ def test_resume_refuses_a_preset_edited_since(scene, tmp_path):
         track(scene, tmp_path / "r", opts, resume=True, progress=False)
 
 
+def test_resume_accepts_limb_proposals_recorded_before_probes(scene, tmp_path):
+    """Runs of a preset with limb proposals recorded before ``probes`` and ``tolerance``
+    existed resume (they ran with neither); a run recorded with other probes does not."""
+    opts = TrackOptions(preset="bihs_robust", particles_scale=0.1, stop=2)
+    track(scene, tmp_path / "r", opts, progress=False)
+    path = tmp_path / "r" / "track.json"
+    meta = json.loads(path.read_text())
+    assert meta["sampler_settings"]["proposals"]["probes"] == 0
+    for key in ("probes", "tolerance"):
+        del meta["sampler_settings"]["proposals"][key]
+    path.write_text(json.dumps(meta))
+    assert track(scene, tmp_path / "r", opts, resume=True, progress=False).resumed_from == 2
+    meta["sampler_settings"]["proposals"]["probes"] = 8
+    path.write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="preset was edited"):
+        track(scene, tmp_path / "r", opts, resume=True, progress=False)
+
+
 def test_resume_accepts_runs_of_older_versions(scene, tmp_path):
     """A run written before an option existed resumes: matching options do not matter to a run
     without a motion model, but do to one with a graph (older runs matched raw snippets)."""

@@ -147,8 +147,19 @@ def _atomic_json(path: Path, data: dict) -> None:
 LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0, "people": [], "complete_foreground": 0}
 #: sampler settings added since they were first recorded, at the values runs before them used
 LEGACY_SAMPLER_SETTINGS = {"sigma_scale": [], "proposals": None, "recover_refine": 0}
+#: keys of the limb proposals added since they were first recorded, likewise
+LEGACY_PROPOSAL_SETTINGS = {"probes": 0, "tolerance": 0.0}
 #: options that only matter to runs with a motion model
 MOTION_OPTIONS = ("match_features", "match_radius", "joint_motion")
+
+
+def _legacy_settings(recorded: dict) -> dict:
+    """Sampler settings recorded by an older version with the settings added since at the
+    values that version used (``--resume`` compares them with the preset's)."""
+    out = {**LEGACY_SAMPLER_SETTINGS, **recorded}
+    if isinstance(out["proposals"], dict):
+        out["proposals"] = {**LEGACY_PROPOSAL_SETTINGS, **out["proposals"]}
+    return out
 
 
 def _effective(options: dict | None) -> dict | None:
@@ -321,7 +332,7 @@ class _Run:
                 raise InputError(f"{out} holds a run with other settings; resume needs the same dataset and options")
             # (runs written before the settings were recorded cannot be checked and are continued)
             recorded = old.get("sampler_settings")
-            if recorded is not None and {**LEGACY_SAMPLER_SETTINGS, **recorded} != self.meta["sampler_settings"]:
+            if recorded is not None and _legacy_settings(recorded) != self.meta["sampler_settings"]:
                 raise InputError(f"{out} holds a run whose sampler settings differ from preset {opts.preset!r} as "
                                  "it reads now (the preset was edited since); resume needs the same settings: "
                                  "track into a new folder, or without --resume")
