@@ -357,6 +357,9 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert replace(default, name=robust.name, description=robust.description, diffusion="constant",
                    proposals=robust.proposals) == robust
     assert replace(default.proposals, probes=0, tolerance=0.0) == robust.proposals
+    thorough = load_sampler("bihs_thorough", space)      # bihs_csd searching again above the median
+    assert replace(thorough, name=default.name, description=default.description, recover_ratio=1.3) == default
+    assert thorough.recover_ratio == 1.0
     for recover, msg in [("{ratio: 0.5}", r"recover\.ratio.*0 \(off\) or >= 1"),
                          ("{ratio: 1.5, window: 0}", r"recover\.window.*positive"),
                          ("{ratio: 1.5, std: -1}", r"recover\.std.*positive"),

@@ -200,7 +200,7 @@ presets:
       evaluations per frame, but no fewer frames over 100 mm (see the README)
     recover: {<<: *robust_recover, refine: 1}
 
-  bihs_csd:
+  bihs_csd: &csd
     <<: *robust
     description: the default of `torchmocap track` - bihs_robust with covariance-scaled
       diffusion (4.4.1.1) after every stage's first layer, and limb proposals whose upper
@@ -211,6 +211,14 @@ presets:
       sessions and about as many elsewhere (see the README); on real footage bihs does better
     diffusion: covariance
     proposals: {<<: *robust_proposals, probes: 8, tolerance: 0.05}
+
+  bihs_thorough:
+    <<: *csd
+    description: bihs_csd searching again every frame that fits worse than the median of the
+      last 50 (recover.ratio 1 instead of 1.3), about three in four frames of the CMU kicks
+      instead of two in five; fewer of the kicks' frames over 100 mm than bihs_csd, at
+      three to four times its time per frame (see the README)
+    recover: {<<: *robust_recover, ratio: 1.0}
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41
