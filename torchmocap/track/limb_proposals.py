@@ -160,9 +160,9 @@ class LimbProposer:
         rank, probes = sa, None
         if cfg.probes:                   # each upper draw ranked with the best of a few lower draws
             xp = draw(xa.repeat_interleave(cfg.probes, 0), limb.lower)
-            sp = lower_scores(xp).view(cfg.draws, cfg.probes)
-            best = sp.argmax(1)
-            rank = sa + sp.max(1).values
+            s_probe = lower_scores(xp).view(cfg.draws, cfg.probes)
+            best = s_probe.argmax(1)
+            rank = sa + s_probe.max(1).values
             probes = xp.view(cfg.draws, cfg.probes, -1)[torch.arange(cfg.draws), best]
         keep = torch.argsort(rank, descending=True, stable=True)[:cfg.keep]
         xb = draw(xa[keep].repeat_interleave(cfg.lower_draws, 0), limb.lower)
