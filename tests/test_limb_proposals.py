@@ -50,6 +50,7 @@ def test_the_default_proposes_all_four_limbs_and_bad_settings_are_named(tmp_path
     parts = list(model.tables.part_names)
     arm = limb_of(model, space, *cfg.limbs[0])
     assert [parts[j] for j in arm.chain] == ["OAL", "UAL", "HAL", "FIL"]
+    assert [parts[j] for j in arm.path] == ["SBL", "OAL", "UAL", "HAL", "FIL"]
     assert not {"SBL", "OAL", "UAL", "HAL", "FIL"} & {parts[j] for j in arm.rest} and len(arm.rest) == 23
     leg = limb_of(model, space, *cfg.limbs[3])
     assert [parts[j] for j in leg.chain] == ["OSR", "USR", "FUR", "FBR"] and len(leg.rest) == 24
@@ -99,6 +100,51 @@ def test_point_scores_match_projecting_each_point_with_opencv(cameras):
                     want[n] += int(maps[c, v, u])
     assert np.array_equal(point_scores(rig, maps, points).numpy(), want)
     assert (want > 0).any()
+
+
+def test_fused_point_scores_equal_the_whole_body_fk_and_torch_projection(model, space, cameras):
+    """:class:`ChainScorer` (the chain posed again from the estimate's frames, projected and
+    looked up in one numba pass) gives the scores of :func:`point_scores` of
+    :func:`axis_points` of the whole body's FK, exactly, for every limb, the upper and the
+    lower points, on cameras with lens distortion and with points outside some image.  (torch
+    projects a batch with other float32 roundings than one pose: a point at a pixel's edge can
+    land on either side; the kernel's result is that of one pose projected alone.)"""
+    from dataclasses import replace as dc_replace
+    from torchmocap.body.kinematics_fast import FastKinematics
+    from torchmocap.track.limb_kernels import ChainScorer
+    from torchmocap.track.limb_proposals import axis_points
+    cams, template = cameras
+    cams = [dc_replace(c, dist=np.array([0.08 * (-1) ** i, -0.02, 0.003, -0.002, 0.004, 0.01 * i, 0.0, 0.001]))
+            for i, c in enumerate(cams)]
+    cams[1] = dc_replace(cams[1], size=(150, 288))          # the body reaches out of this image
+    rig = CameraRig(cams)
+    fk = FastKinematics(model, space)
+    scorer = ChainScorer(fk, rig)
+    g = torch.Generator().manual_seed(4)
+    maps = torch.randint(0, 3, (len(cams), 288, 384), generator=g, dtype=torch.int8)
+    estimate = space.clamp(space.from_full(template[None]))[0]
+    frames = fk(estimate[None])
+    base = (frames.rotations[0].numpy(), frames.translations[0].numpy())
+    lo, hi = space.lower, space.upper
+    outside = 0
+    for upper, lower in load_sampler("bihs_robust", space).proposals.limbs:
+        limb = limb_of(model, space, upper, lower)
+        a, b, c, d = limb.chain
+        cols = torch.tensor(upper + lower)
+        x = estimate[None].repeat(2000, 1)
+        x[:, cols] = lo[cols] + (hi[cols] - lo[cols]) * torch.rand(2000, len(cols), generator=g, dtype=torch.float64)
+        j = fk(x).translations
+        for low, pts in ((False, axis_points(j, a, b)),
+                         (True, torch.cat([axis_points(j, b, c), axis_points(j, c, d)[:, 1::2]], 1))):
+            want = point_scores(rig, maps, pts)
+            got = scorer(x, base, limb.path, limb.points(low), maps)
+            differ = (got != want).nonzero()[:, 0]
+            assert len(differ) <= 2                     # torch's batched float32 projection rounds
+            for k in differ.tolist():                   # a few in 10^4 differently; pose by pose, as
+                assert got[k] == point_scores(rig, maps, pts[k:k + 1])[0]       # the kernel does
+            assert want.std() > 0
+        outside += int((rig.project(pts)[:, 1, :, 0] > 149.5).sum())
+    assert outside > 100
 
 
 def _lost_arm(model, space, cams, template):

@@ -28,11 +28,14 @@ from .pose import PoseSpace
 
 @nb.njit(cache=True)
 def fk_pose(x, n, src, coef, offs, template, base, P1, P2, const_rot, W, parents, off,
-            R_out, t_out, Rl):  # pragma: no cover - compiled
+            R_out, t_out, Rl, first=0, stop=-1):  # pragma: no cover - compiled
     """Part frames of pose ``x[n]`` into ``R_out (J, 3, 3)`` and ``t_out (J, 3)``; ``Rl`` is a
-    ``(3, 3)`` float32 scratch.  Shared by the FK kernel and the fused scoring kernel."""
-    J = parents.shape[0]
-    for j in range(J):
+    ``(3, 3)`` float32 scratch.  Shared by the FK kernel, the fused scoring kernel and the
+    limb proposals' kernel, which poses only the parts ``first .. stop - 1`` (default all):
+    where ``R_out``, ``t_out`` already hold their ancestors' frames, those parts get the frames
+    the whole pose would give them."""
+    J = parents.shape[0] if stop < 0 else stop
+    for j in range(first, J):
         if const_rot[j]:
             for a in range(3):
                 for b in range(3):

@@ -23,6 +23,9 @@ it again; the silhouettes, though, show where it is.  For every limb of the pres
 
 Points are part origins of the body model: a limb's chain is the deepest part its upper
 parameters rotate (``OAL``, ``OSL``) and the three parts below it (``UAL``, ``HAL``, ``FIL``).
+The point scores of the draws run in the fused kernel of :mod:`.limb_kernels` (only the limb's
+chain is posed again); :func:`point_scores` of :func:`axis_points` of the whole body's FK is
+its oracle.
 """
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..body.kinematics import BodyModel
+from ..body.kinematics import BodyModel, Kinematics
 from ..body.kinematics_fast import FastKinematics
 from ..body.pose import PoseSpace
 from ..cameras.camera import CameraRig
@@ -39,6 +42,7 @@ from ..errors import InputError
 from ..observe.masks import ForegroundObservation
 from ..render.silhouette import SilhouetteRenderer
 from .config import ProposalConfig
+from .limb_kernels import ChainScorer
 from .particles import ParticleSet
 
 #: where along a segment its axis points lie (fractions from its first joint)
@@ -49,12 +53,25 @@ AXIS_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 class Limb:
     """One limb of the proposals: reduced indices ``upper``, ``lower`` of its two parameter
     groups, part indices ``chain`` (4: the upper segment's part, the lower segment's, the end
-    segment's, the tip) whose origins span its axis, and ``rest``: the parts outside the limb."""
+    segment's, the tip) whose origins span its axis, ``rest``: the parts outside the limb, and
+    ``path``: the parts from the limb's root (shoulder blade, thigh) to the tip, numbered one
+    after another (parents first)."""
 
     upper: tuple[int, ...]
     lower: tuple[int, ...]
     chain: tuple[int, int, int, int]
     rest: tuple[int, ...]
+    path: tuple[int, ...]
+
+    def points(self, lower: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The axis points the upper draws (``lower`` False) or the lower draws are scored by,
+        as ``(pa, pb, pf)`` of :func:`~.limb_kernels.chain_point_scores`: the upper segment's
+        :data:`AXIS_FRACTIONS`, or the lower segment's and every second of the end segment's."""
+        a, b, c, d = self.chain
+        segs = [(b, c, AXIS_FRACTIONS), (c, d, AXIS_FRACTIONS[1::2])] if lower else [(a, b, AXIS_FRACTIONS)]
+        pa = np.array([s for s, _, fs in segs for _ in fs], np.int64)
+        pb = np.array([e for _, e, fs in segs for _ in fs], np.int64)
+        return pa, pb, np.array([f for _, _, fs in segs for f in fs], np.float32)
 
 
 def limb_of(model: BodyModel, space: PoseSpace, upper: tuple[int, ...], lower: tuple[int, ...]) -> Limb:
@@ -84,7 +101,14 @@ def limb_of(model: BodyModel, space: PoseSpace, upper: tuple[int, ...], lower: t
     if outside:
         raise InputError(f"limb proposals: {', '.join(names[j] for j in outside)} is not below {names[top]}")
     rest = tuple(j for j in range(len(names)) if j not in subtree[top])
-    return Limb(tuple(upper), tuple(lower), tuple(chain), rest)
+    path = [chain[-1]]
+    while path[-1] != top:
+        path.append(parents[path[-1]])
+    path.reverse()
+    if path != list(range(top, top + len(path))):        # the fused kernel poses a range of parts
+        raise InputError(f"limb proposals: the parts from {names[top]} to {names[path[-1]]} are not numbered "
+                         f"one after another in the body model's table")
+    return Limb(tuple(upper), tuple(lower), tuple(chain), rest, tuple(path))
 
 
 def axis_points(joints: torch.Tensor, a: int, b: int) -> torch.Tensor:
@@ -124,12 +148,15 @@ class LimbProposer:
         self.fk = fk
         self.renderer = renderer
         self.rig = CameraRig(renderer.cameras)
+        self.scorer = ChainScorer(fk, self.rig)
         self.limbs = [limb_of(model, space, up, low) for up, low in config.limbs]
 
-    def maps(self, limb: Limb, estimate: torch.Tensor, obs: ForegroundObservation) -> torch.Tensor:
+    def maps(self, limb: Limb, estimate: torch.Tensor, obs: ForegroundObservation,
+             frames: Kinematics | None = None) -> torch.Tensor:
         """``(C, H_max, W_max)`` int8: 1 on the foreground, 2 on foreground that the rest of
-        the body at ``estimate (D,)`` leaves uncovered, 0 elsewhere."""
-        rest = self.renderer.render(self.fk(estimate[None]), limb.rest)[0].numpy()
+        the body at ``estimate (D,)`` (its kinematics ``frames``, if known) leaves uncovered,
+        0 elsewhere."""
+        rest = self.renderer.render(self.fk(estimate[None]) if frames is None else frames, limb.rest)[0].numpy()
         out = np.zeros(rest.shape, np.int8)
         for c, f in enumerate(obs.foreground):
             f = np.asarray(f, bool)
@@ -142,8 +169,10 @@ class LimbProposer:
         """``(render, D)`` candidate poses: ``estimate (D,)`` with the limb's parameters drawn
         and ranked by their point scores, best first (steps 1-2 of the module docstring)."""
         cfg, sp = self.config, self.space
-        maps = self.maps(limb, estimate, obs)
-        a, b, c, d = limb.chain
+        frames = self.fk(estimate[None])
+        maps = self.maps(limb, estimate, obs, frames)
+        base = (frames.rotations[0].numpy(), frames.translations[0].numpy())
+        upper_points, lower_points = limb.points(False), limb.points(True)
         lo, hi = sp.lower, sp.upper
 
         def draw(x: torch.Tensor, cols: tuple[int, ...]) -> torch.Tensor:
@@ -152,11 +181,10 @@ class LimbProposer:
             return x
 
         def lower_scores(x: torch.Tensor) -> torch.Tensor:
-            j = self.fk(x).translations
-            return point_scores(self.rig, maps, torch.cat([axis_points(j, b, c), axis_points(j, c, d)[:, 1::2]], 1))
+            return self.scorer(x, base, limb.path, lower_points, maps)
 
         xa = draw(estimate[None].repeat(cfg.draws, 1), limb.upper)
-        sa = point_scores(self.rig, maps, axis_points(self.fk(xa).translations, a, b))
+        sa = self.scorer(xa, base, limb.path, upper_points, maps)
         rank, probes = sa, None
         if cfg.probes:                   # each upper draw ranked with the best of a few lower draws
             xp = draw(xa.repeat_interleave(cfg.probes, 0), limb.lower)
