@@ -47,6 +47,9 @@ def test_the_default_proposes_all_four_limbs_and_bad_settings_are_named(tmp_path
     assert (cfg.draws, cfg.keep, cfg.lower_draws, cfg.render, cfg.share, cfg.evaluations) == (3000, 30, 150, 64, 0.3, 256)
     assert load_sampler("bihs", space).proposals is None
     assert "limb proposals" in load_sampler("bihs_robust", space).summary()
+    csd = load_sampler("bihs_csd", space).summary()
+    assert "3000 upper (each ranked with the best of 8 lower draws) x 30 kept" in csd and "up to 5 % worse" in csd
+    assert "best of" not in load_sampler("bihs_robust", space).summary()
     parts = list(model.tables.part_names)
     arm = limb_of(model, space, *cfg.limbs[0])
     assert [parts[j] for j in arm.chain] == ["OAL", "UAL", "HAL", "FIL"]

@@ -182,9 +182,11 @@ class SamplerConfig:
                          f"diffusion std{refine}")
         if self.proposals is not None:
             p = self.proposals
-            lines.append(f"  limb proposals in the second search: {len(p.limbs)} limbs, {p.draws} upper x "
+            probes = f" (each ranked with the best of {p.probes} lower draws)" if p.probes else ""
+            tolerance = f", taken up to {100 * p.tolerance:g} % worse than the estimate" if p.tolerance else ""
+            lines.append(f"  limb proposals in the second search: {len(p.limbs)} limbs, {p.draws} upper{probes} x "
                          f"{p.keep} kept x {p.lower_draws} lower draws, {p.render} rendered per limb "
-                         f"({p.evaluations} per searched frame), share {p.share:g}")
+                         f"({p.evaluations} per searched frame), share {p.share:g}{tolerance}")
         if self.sigma_scale:
             factors = sorted({f for _, f in self.sigma_scale})
             lines.append(f"  motion model: the sigma of {len(self.sigma_scale)} parameters times "
