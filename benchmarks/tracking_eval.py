@@ -34,6 +34,7 @@ Result folders are reused (an interrupted experiment continues); delete them to 
 Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism clips sessions heldout]
            [--source ../shared/data/cmu/13_29.amc] [--start 20] [--duration 10]
            [--seeds 0 1 2] [--smooth-windows 3 5] [--presets bihs ...] [--preset bihs]
+           [--presets-file my_presets.yaml]
 """
 from __future__ import annotations
 
@@ -65,8 +66,8 @@ def scene(name: str, source: Path, start: float, duration: float | None, **kw) -
     return path
 
 
-def run(scene_path: Path, out: Path, preset: str) -> dict:
-    s = api.track_dataset(scene_path, out, preset=preset, resume=True)
+def run(scene_path: Path, out: Path, preset: str, presets_file: Path | None = None) -> dict:
+    s = api.track_dataset(scene_path, out, preset=preset, resume=True, presets_file=presets_file)
     errs = np.loadtxt(out / "errors.csv", delimiter=",", skiprows=1)
     return {"preset": preset, "frames": s.frames, "seconds_per_frame": s.seconds_per_frame,
             "evaluations_per_frame": s.evaluations_per_frame, **s.errors, "_errors": errs}
@@ -113,7 +114,7 @@ def runs(args, name: str, scenes: dict[str, Path], title: str) -> None:
             joints = read_scene(sc).joints
             for seed in args.seeds:
                 out = OUT / name / f"{preset}_{session}_seed{seed}"
-                s = api.track_dataset(sc, out, preset=preset, seed=seed, resume=True)
+                s = api.track_dataset(sc, out, preset=preset, seed=seed, resume=True, presets_file=args.presets_file)
                 rows.append({"preset": preset, "session": session, "seed": seed, "frames": s.frames,
                              "seconds_per_frame": s.seconds_per_frame, "retried": s.retried,
                              "evaluations_per_frame": s.evaluations_per_frame, **s.errors,
@@ -171,6 +172,10 @@ def main() -> None:
     ap.add_argument("--preset", default="bihs",
                     help="sampler of the cameras, realism and clips experiments (default: %(default)s; "
                     "another preset writes <experiment>_<preset>/)")
+    ap.add_argument("--presets-file", type=Path,
+                    help="a presets YAML of your own in the layout of configs/tracking/samplers.yaml (as "
+                    "`track --presets-file`); result folders are named by preset, so give your presets "
+                    "names of their own")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds of the sessions and heldout experiments")
     ap.add_argument("--smooth-windows", nargs="+", type=int, default=[3, 5],
                     help="smoothing windows the sessions and heldout experiments also evaluate (track --smooth W)")
@@ -187,25 +192,25 @@ def main() -> None:
 
     if "samplers" in args.experiments:
         sc = scene(f"{tag}_3cam", args.source, args.start, args.duration, cameras=3)
-        rows = [run(sc, OUT / "samplers" / p, p) for p in args.presets or SAMPLERS]
+        rows = [run(sc, OUT / "samplers" / p, p, args.presets_file) for p in args.presets or SAMPLERS]
         report("samplers", rows, "preset", f"Samplers, {tag}, 3 cameras, noise-free", fps)
     if "cameras" in args.experiments:
         rows = []
         for n in range(1, 7):
             sc = scene(f"{tag}_{n}cam", args.source, args.start, args.duration, cameras=n)
-            rows.append({**run(sc, OUT / folder("cameras") / f"{n}cam", one), "cameras": n})
+            rows.append({**run(sc, OUT / folder("cameras") / f"{n}cam", one, args.presets_file), "cameras": n})
         report(folder("cameras"), rows, "cameras", f"{label} with 1-6 cameras, {tag}, noise-free", fps)
     if "realism" in args.experiments:
         sc = scene(f"{tag}_3cam_noisy", args.source, args.start, args.duration, cameras=3, jitter=1.0,
                    holes=2.0, blobs=1.0, shadows=True, length_error=5.0, scale_error=5.0)
-        rows = [{**run(sc, OUT / folder("realism") / one, one), "scene": "noise + 5 % shape mismatch"}]
+        rows = [{**run(sc, OUT / folder("realism") / one, one, args.presets_file), "scene": "noise + 5 % shape mismatch"}]
         report(folder("realism"), rows, "scene", f"{label}, {tag}, segmentation noise and 5 % shape mismatch", fps)
     if "clips" in args.experiments:
         rows = []
         for stem, start in CLIPS:
             name = f"{stem}_{start:g}s_10s"
             sc = scene(f"{name}_3cam", args.source.with_name(f"{stem}.amc"), start, 10.0, cameras=3)
-            rows.append({**run(sc, OUT / folder("clips") / name, one), "clip": name})
+            rows.append({**run(sc, OUT / folder("clips") / name, one, args.presets_file), "clip": name})
         n = sum(r["frames"] for r in rows)
         ok = sum(r["frac_max_le_100"] * r["frames"] for r in rows)
         report(folder("clips"), rows, "clip", f"{label} on {len(rows)} CMU clips, 3 cameras, noise-free: "

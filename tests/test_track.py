@@ -708,7 +708,9 @@ def test_resume_refuses_a_preset_edited_since(scene, tmp_path):
     base = presets_path().read_text() + "  mine:\n    stages: [*first, *legs, {params: all, layers: 2, particles: 50, std: STD}]\n"
     presets.write_text(base.replace("STD", "0.5"))
     opts = TrackOptions(preset="mine", presets_file=str(presets), particles_scale=0.2, stop=2)
-    track(scene, tmp_path / "r", opts, progress=False)
+    by_path = TrackOptions(preset="mine", presets_file=presets, particles_scale=0.2, stop=2)
+    assert by_path == opts                      # a library caller's Path is recorded as the CLI's string
+    track(scene, tmp_path / "r", by_path, progress=False)
     assert track(scene, tmp_path / "r", opts, resume=True, progress=False).resumed_from == 2
     meta = json.loads((tmp_path / "r" / "track.json").read_text())   # recorded before `sigma` existed
     del meta["sampler_settings"]["sigma_scale"]

@@ -116,6 +116,14 @@ class TrackOptions:
     exclude: tuple[str, ...] = ()
     people: tuple[int, ...] = ()
 
+    def __post_init__(self):
+        # file options given as Paths (library callers) are kept as the strings the CLI gives,
+        # so that run.json records them and a resumed run compares equal
+        for name in ("init", "body", "presets_file", "graph", "proposal"):
+            if isinstance(getattr(self, name), Path):
+                object.__setattr__(self, name, str(getattr(self, name)))
+        object.__setattr__(self, "exclude", tuple(str(e) for e in self.exclude))
+
     def to_json(self) -> dict:
         return json.loads(json.dumps(self.__dict__))          # tuples as lists, as read back
 
