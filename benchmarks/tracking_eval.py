@@ -129,9 +129,10 @@ def runs(args, name: str, scenes: dict[str, Path], title: str) -> None:
                   for w in args.smooth_windows]
         frames = sum(r["frames"] for r in sel)
         within = sum(r["frac_max_le_100"] * r["frames"] for r in sel) / frames
+        per_frame = sum(r["mean"] * r["frames"] for r in sel) / frames
         lines.append(f"- {preset}: runs with >= 99 % of frames within 100 mm: {', '.join(counts)}; "
-                     f"{100 * within:.2f} % of all {frames} frames; mean error "
-                     f"{np.mean([r['mean'] for r in sel]):.1f} mm raw")
+                     f"{100 * within:.2f} % of all {frames} frames; mean error {per_frame:.1f} mm raw "
+                     f"over all frames ({np.mean([r['mean'] for r in sel]):.1f} mm averaged over runs)")
     lines += ["", f"| preset | session | seed | frames | s/frame | evaluations/frame | frames searched again | "
               f"mean (mm) | frames max <= 100 mm | longest run > 100 mm | {head} |",
               "|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(args.smooth_windows)]
