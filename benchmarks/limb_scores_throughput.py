@@ -2,9 +2,10 @@
 
 A frame searched again by `bihs_csd` ranks 31,500 draws per limb by where the limb's axis
 points fall on the foreground: 3,000 draws of the upper segment by its points, then 8 probes of
-the lower segment for each and 30 x 150 lower draws, 28,500 by the lower segment's points.  The torch path (the oracle of `tests/test_limb_proposals.py`) poses the whole
-body of every draw (`FastKinematics`), takes the axis points and projects them with
-`CameraRig.project`; the kernel (`torchmocap.track.limb_kernels.ChainScorer`) re-poses the
+the lower segment for each and 30 x 150 lower draws, 28,500 by the lower segment's points.
+The torch path (`Limb.axis_points` and `point_scores`, the oracle of
+`tests/test_limb_proposals.py`) poses the whole body of every draw (`FastKinematics`), takes
+the axis points and projects them with `CameraRig.project`; the kernel (`torchmocap.track.limb_kernels.ChainScorer`) re-poses the
 limb's own chain from the estimate's part frames and projects and sums in the same pass.
 
 Scene: the 3 circle cameras of the built-in synthetic scene at 384x288, random per-pixel maps
@@ -33,7 +34,7 @@ from torchmocap.sim.motion import Motion, builtin_motion
 from torchmocap.sim.scene import SceneOptions, write_scene
 from torchmocap.track.config import load_sampler
 from torchmocap.track.limb_kernels import ChainScorer
-from torchmocap.track.limb_proposals import axis_points, limb_of, point_scores
+from torchmocap.track.limb_proposals import limb_of, point_scores
 
 
 def main() -> None:
@@ -58,23 +59,20 @@ def main() -> None:
     frames = fk(estimate[None])
     base = (frames.rotations[0].numpy(), frames.translations[0].numpy())
     lo, hi = space.lower, space.upper
+    parts = model.tables.part_names
     print(f"torch threads: {torch.get_num_threads()}; per limb {args.upper:,} upper and {args.lower:,} lower draws, "
           "3 cameras at 384x288")
     total_torch = total_kernel = 0.0
     for upper, lower in load_sampler("bihs_csd", space).proposals.limbs:
         limb = limb_of(model, space, upper, lower)
-        a, b, c, d = limb.chain
         cols = torch.tensor(upper + lower)
         n = max(args.upper, args.lower)
         xs = estimate[None].repeat(n, 1)
         xs[:, cols] = lo[cols] + (hi[cols] - lo[cols]) * torch.rand(n, len(cols), generator=g, dtype=torch.float64)
 
         def by_torch(x: torch.Tensor, low: bool) -> torch.Tensor:
-            j = fk(x).translations
-            pts = torch.cat([axis_points(j, b, c), axis_points(j, c, d)[:, 1::2]], 1) if low else axis_points(j, a, b)
-            return point_scores(rig, maps, pts)
+            return point_scores(rig, maps, limb.axis_points(fk(x).translations, low))
 
-        parts = model.tables.part_names
         name = f"{parts[limb.path[0]]}..{parts[limb.path[-1]]}"
         for low in (False, True):
             x = xs[:args.lower if low else args.upper]

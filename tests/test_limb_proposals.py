@@ -115,7 +115,6 @@ def test_fused_point_scores_equal_the_whole_body_fk_and_torch_projection(model, 
     from dataclasses import replace as dc_replace
     from torchmocap.body.kinematics_fast import FastKinematics
     from torchmocap.track.limb_kernels import ChainScorer
-    from torchmocap.track.limb_proposals import axis_points
     cams, template = cameras
     cams = [dc_replace(c, dist=np.array([0.08 * (-1) ** i, -0.02, 0.003, -0.002, 0.004, 0.01 * i, 0.0, 0.001]))
             for i, c in enumerate(cams)]
@@ -132,13 +131,12 @@ def test_fused_point_scores_equal_the_whole_body_fk_and_torch_projection(model, 
     outside = 0
     for upper, lower in load_sampler("bihs_robust", space).proposals.limbs:
         limb = limb_of(model, space, upper, lower)
-        a, b, c, d = limb.chain
         cols = torch.tensor(upper + lower)
         x = estimate[None].repeat(2000, 1)
         x[:, cols] = lo[cols] + (hi[cols] - lo[cols]) * torch.rand(2000, len(cols), generator=g, dtype=torch.float64)
         j = fk(x).translations
-        for low, pts in ((False, axis_points(j, a, b)),
-                         (True, torch.cat([axis_points(j, b, c), axis_points(j, c, d)[:, 1::2]], 1))):
+        for low in (False, True):
+            pts = limb.axis_points(j, low)
             want = point_scores(rig, maps, pts)
             got = scorer(x, base, limb.path, limb.points(low), maps)
             differ = (got != want).nonzero()[:, 0]
@@ -257,7 +255,6 @@ def test_probes_rank_each_upper_draw_with_its_best_lower_draw_as_a_loop_over_dra
     ``lower_draws`` among the candidates.  Checked against the same draws scored one pose at
     a time (the random numbers drawn in the same order: uppers, probes, lowers)."""
     from dataclasses import replace
-    from torchmocap.track.limb_proposals import axis_points
     tr, truth, lost, fg, chain = _lost_arm(model, space, *cameras)
     P = tr.proposer
     P.config = cfg = replace(P.config, draws=40, keep=5, lower_draws=6, render=12, probes=3)
@@ -266,7 +263,6 @@ def test_probes_rank_each_upper_draw_with_its_best_lower_draw_as_a_loop_over_dra
     got = P.candidates(limb, lost, obs, torch.Generator().manual_seed(7))
 
     maps = P.maps(limb, lost, obs)
-    a, b, c, d = limb.chain
     lo, hi = space.lower, space.upper
     g = torch.Generator().manual_seed(7)
 
@@ -280,11 +276,10 @@ def test_probes_rank_each_upper_draw_with_its_best_lower_draw_as_a_loop_over_dra
         return x
 
     def upper_score(x):
-        return float(point_scores(P.rig, maps, axis_points(tr.fk(x[None]).translations, a, b))[0])
+        return float(point_scores(P.rig, maps, limb.axis_points(tr.fk(x[None]).translations, False))[0])
 
     def lower_score(x):
-        j = tr.fk(x[None]).translations
-        return float(point_scores(P.rig, maps, torch.cat([axis_points(j, b, c), axis_points(j, c, d)[:, 1::2]], 1))[0])
+        return float(point_scores(P.rig, maps, limb.axis_points(tr.fk(x[None]).translations, True))[0])
 
     uppers = [posed(lost, limb.upper, v) for v in draws(cfg.draws, limb.upper)]
     probe_values = draws(cfg.draws * cfg.probes, limb.lower)

@@ -1,17 +1,18 @@
 """Fused CPU kernel (numba) for the point scores of limb proposals (:mod:`.limb_proposals`).
 
 A frame searched again ranks about 31,500 draws per limb by where the limb's axis points fall
-on the foreground.  In torch that is the FK of every part of every draw and the projection of
-its points as separate tensor operations (about 0.2 s for the four limbs of a frame on this
-project's 2-core VM, the larger part of such a frame).  Only the limb's own parts move,
-though: :func:`chain_point_scores` starts each draw from the estimate's part frames, redoes
-the frames of the limb's chain alone (:func:`~torchmocap.body.kinematics_fast.fk_pose` over
-those parts: the same float32 arithmetic as for the whole body, hence the same frames), and projects,
-looks up and sums the points in the same pass, with the float32 operations of
+on the foreground.  In torch that is the FK of every part of every draw and the projection
+of its points as separate tensor operations (about 0.125 s for the four limbs of a frame on
+a 2-core VM, against about 0.024 s in this kernel: ``benchmarks/limb_scores_throughput.py``).
+Only the limb's own parts move, though: :func:`chain_point_scores` starts each draw from the
+estimate's part frames, redoes the frames of the limb's chain alone
+(:func:`~torchmocap.body.kinematics_fast.fk_pose` over those parts: the same float32
+arithmetic as for the whole body, hence the same frames), and projects, looks up and sums the
+points in the same pass, with the float32 operations of
 :meth:`~torchmocap.cameras.camera.CameraRig.project` in their order.
 
-:func:`~.limb_proposals.point_scores` of :func:`~.limb_proposals.axis_points` of the whole
-body's FK is the oracle the tests hold it to.
+:func:`~.limb_proposals.point_scores` of :meth:`~.limb_proposals.Limb.axis_points` of the
+whole body's FK is the oracle the tests hold it to.
 """
 from __future__ import annotations
 

@@ -24,8 +24,8 @@ it again; the silhouettes, though, show where it is.  For every limb of the pres
 Points are part origins of the body model: a limb's chain is the deepest part its upper
 parameters rotate (``OAL``, ``OSL``) and the three parts below it (``UAL``, ``HAL``, ``FIL``).
 The point scores of the draws run in the fused kernel of :mod:`.limb_kernels` (only the limb's
-chain is posed again); :func:`point_scores` of :func:`axis_points` of the whole body's FK is
-its oracle.
+chain is posed again); :func:`point_scores` of :meth:`Limb.axis_points` of the whole body's FK
+is its oracle.
 """
 from __future__ import annotations
 
@@ -72,6 +72,14 @@ class Limb:
         pa = np.array([s for s, _, fs in segs for _ in fs], np.int64)
         pb = np.array([e for _, e, fs in segs for _ in fs], np.int64)
         return pa, pb, np.array([f for _, _, fs in segs for f in fs], np.float32)
+
+    def axis_points(self, joints: torch.Tensor, lower: bool) -> torch.Tensor:
+        """``(N, P, 3)`` the points of :meth:`points` on the part origins ``joints (N, J, 3)``
+        (in torch: the oracle of the fused kernel's)."""
+        a, b, c, d = self.chain
+        if not lower:
+            return axis_points(joints, a, b)
+        return torch.cat([axis_points(joints, b, c), axis_points(joints, c, d)[:, 1::2]], 1)
 
 
 def limb_of(model: BodyModel, space: PoseSpace, upper: tuple[int, ...], lower: tuple[int, ...]) -> Limb:

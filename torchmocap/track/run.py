@@ -118,7 +118,7 @@ class TrackOptions:
 
     def __post_init__(self):
         # file options given as Paths (library callers) are kept as the strings the CLI gives,
-        # so that run.json records them and a resumed run compares equal
+        # so that track.json records them and a resumed run compares equal
         for name in ("init", "body", "presets_file", "graph", "proposal"):
             if isinstance(getattr(self, name), Path):
                 object.__setattr__(self, name, str(getattr(self, name)))
