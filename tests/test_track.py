@@ -355,7 +355,8 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert (default.proposals.probes, default.proposals.tolerance) == (8, 0.05)      # and probing proposals
     assert (robust.proposals.probes, robust.proposals.tolerance) == (0, 0.0)
     assert replace(default, name=robust.name, description=robust.description, diffusion="constant",
-                   proposals=robust.proposals) == robust
+                   proposals=robust.proposals, recover_spread=0.0) == robust
+    assert default.recover_spread == 1.0 and robust.recover_spread == 0.0     # noisy masks: see the README
     assert replace(default.proposals, probes=0, tolerance=0.0) == robust.proposals
     thorough = load_sampler("bihs_thorough", space)      # bihs_csd searching again above the median
     assert replace(thorough, name=default.name, description=default.description, recover_ratio=1.3) == default
@@ -370,7 +371,8 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
                          ("{residual: 2.5}", r"recover\.residual.*area in pixels"),
                          ("{residual: 40, width: 1}", r"recover\.width.*thickness"),
                          ("{residual: 40, refine: -1}", r"recover\.refine.*number of runs"),
-                         ("{residual: 40, refine: 0.5}", r"recover\.refine.*number of runs")]:
+                         ("{residual: 40, refine: 0.5}", r"recover\.refine.*number of runs"),
+                         ("{residual: 40, spread: -1}", r"recover\.spread.*factor >= 0")]:
         with pytest.raises(FormatError, match=msg):
             _one_stage_preset(tmp_path, space, "recover: " + recover)
     cfg = _one_stage_preset(tmp_path, space, "recover: {ratio: 1.3, window: 20, std: 3}")
@@ -379,6 +381,9 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert "recovery" in cfg.summary()
     cfg = _one_stage_preset(tmp_path, space, "recover: {residual: 30, width: 7}")
     assert (cfg.recover_ratio, cfg.recover_residual, cfg.recover_width) == (0, 30, 7) and cfg.recovers
+    assert cfg.recover_spread == 0 and "median" not in cfg.summary()
+    spread = _one_stage_preset(tmp_path, space, "recover: {residual: 30, spread: 1.5}")
+    assert spread.recover_spread == 1.5 and "plus 1.5x the excess of their median" in spread.summary()
     assert "7 px thick" in cfg.summary()
     assert not _one_stage_preset(tmp_path, space, "recover: {}").recovers
 
@@ -545,6 +550,27 @@ def test_the_residual_test_discounts_the_mismatch_every_frame_leaves(scene, mode
         again = tracker()
         again.restore(always.particles, always.last, residuals=history)
         assert ("retried" in _track_with_blob(again, sc, [RECOVER_MIN_HISTORY + 2], 0)[0].flags) == retried
+
+
+def test_the_residual_test_allows_for_a_mismatch_that_varies_from_frame_to_frame(scene, model, space):
+    """``recover.spread``: the threshold rises by that factor times the excess of the recent
+    mismatches' median over their smallest (noisy masks, whose blobs come and go), so that a
+    blob no larger than the usual ones is not searched again; where the median equals the
+    smallest (clean masks mostly leave no mismatch) the spread changes nothing."""
+    from dataclasses import replace
+    from torchmocap.track.tracker import RECOVER_MIN_HISTORY
+    sc = read_scene(scene)
+    cfg = replace(load_sampler("bihs_fast", space).scaled(0.3), recover_residual=100, recover_width=5)
+    x0 = space.from_full(sc.poses[:1])[0]
+    varying = [0] * (RECOVER_MIN_HISTORY // 2) + [240] * (RECOVER_MIN_HISTORY // 2 + 1)   # median 240
+    for spread, history, retried in [(0.0, varying, True), (1.0, varying, False), (0.5, varying, True),
+                                     (1.0, [0] * RECOVER_MIN_HISTORY, True)]:
+        tr = Tracker(sc.cameras, model, space, replace(cfg, recover_spread=spread), sc.fps, sc.poses[0], seed=0)
+        tr.start(x0)
+        tr.restore(tr.particles, x0, residuals=history)
+        row = _track_with_blob(tr, sc, [0], 0)[0]            # the blob leaves 200-300 px
+        assert 200 <= row.residual <= 300
+        assert ("retried" in row.flags) == retried, (spread, history)
 
 
 def test_subject_is_located_from_the_masks(scene):

@@ -43,6 +43,8 @@
 #     good fit vanish, a lost limb stays - more than A pixels larger than the smallest such
 #     mismatch of the last w uninformed frames (what every frame leaves: nothing on clean
 #     masks, shadows or a ghost of the subject on real footage); in pixels of the images;
+#     `spread: k` (default 0) adds k times the excess of those frames' median mismatch over
+#     the smallest (noisy masks, whose mismatch varies from frame to frame);
 #     `refine: n` (default 0) then runs the whole strategy up to n more times on such a frame,
 #     at its own diffusion from the better set, each run kept while it fits better (stats.csv
 #     flag: refined): a fast frame's search stops short of the fit, and the frames after it
@@ -208,8 +210,13 @@ presets:
       5 % worse than the estimate (an arm in front of the torso); lower mean joint errors than
       bihs_robust on the CMU kicks, the whole sessions, the 8 CMU clips and the demo scene at
       about as many evaluations per frame, more frames within 100 mm on the kicks and the
-      sessions and about as many elsewhere (see the README); on real footage bihs does better
+      sessions and about as many elsewhere (see the README); on real footage bihs does better.
+      Its thick-mismatch test allows for the spread of the recent frames' mismatch
+      (recover.spread 1), so that noisy masks, whose blobs come and go, no longer send every
+      frame to the second search; clean masks mostly leave none, and their tracks change little
+      (on the whole CMU sessions the test decided otherwise in 10 of 7,323 frames)
     diffusion: covariance
+    recover: &csd_recover {<<: *robust_recover, spread: 1}
     proposals: {<<: *robust_proposals, probes: 8, tolerance: 0.05}
 
   bihs_thorough:
@@ -218,7 +225,7 @@ presets:
       last 50 (recover.ratio 1 instead of 1.3), about three in four frames of the CMU kicks
       instead of two in five; fewer of the kicks' frames over 100 mm than bihs_csd, at
       three to four times its time per frame (see the README)
-    recover: {<<: *robust_recover, ratio: 1.0}
+    recover: {<<: *csd_recover, ratio: 1.0}
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41

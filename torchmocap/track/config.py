@@ -108,9 +108,13 @@ class SamplerConfig:
     #: a second trigger of the same search (``recover.residual``): an uninformed frame whose
     #: estimate leaves a mismatch at least ``recover_width`` px thick in some camera more than
     #: ``recover_residual`` pixels larger than the smallest of the last ``recover_window``
-    #: uninformed frames' (0: never; :func:`~..observe.masks.thick_residual`)
+    #: uninformed frames' (0: never; :func:`~..observe.masks.thick_residual`), plus
+    #: ``recover_spread`` times how much larger their median is than that smallest (noisy masks
+    #: leave a mismatch that varies by hundreds of pixels from frame to frame; clean masks mostly
+    #: leave none, so that the median equals the smallest and the spread adds nothing)
     recover_residual: int = 0
     recover_width: int = 5
+    recover_spread: float = 0.0
     #: after that second search, the strategy at its own diffusion runs up to ``recover_refine``
     #: more times on the frame from the better set, each kept while it fits better (``recover.refine``)
     recover_refine: int = 0
@@ -174,8 +178,10 @@ class SamplerConfig:
             if self.recover_ratio > 0:
                 why.append(f"fitting {self.recover_ratio:g}x worse than the median of the last {self.recover_window}")
             if self.recover_residual > 0:
+                spread = (f" plus {self.recover_spread:g}x the excess of their median over it"
+                          if self.recover_spread else "")
                 why.append(f"leaving over {self.recover_residual} px more mismatch {self.recover_width} px thick "
-                           f"than the least of the last {self.recover_window}")
+                           f"than the least of the last {self.recover_window}{spread}")
             refine = (f", then refined by up to {self.recover_refine} more run(s) of the strategy"
                       if self.recover_refine else "")
             lines.append(f"  recovery: frames {' or '.join(why)} are searched again at {self.recover_std:g}x the "
@@ -332,7 +338,7 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
     if not isinstance(size, (int, float)) or size < 0 or (fraction > 0 and size == 0):
         fail(f"the jump must be a positive angle in rad, got {size!r}", "jumps.size")
     recover = p.get("recover", {})
-    keys = ("ratio", "window", "std", "residual", "width", "refine")
+    keys = ("ratio", "window", "std", "residual", "width", "spread", "refine")
     if not isinstance(recover, dict) or set(recover) - set(keys):
         fail(f"recover must be a mapping with the keys {', '.join(keys)}", "recover")
     ratio, window, rstd = recover.get("ratio", 0.0), recover.get("window", 50), recover.get("std", 2.0)
@@ -347,6 +353,9 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
         fail(f"recover.residual must be an area in pixels (0: off), got {residual!r}", "recover.residual")
     if not isinstance(width, int) or isinstance(width, bool) or width < 2:
         fail(f"recover.width must be a thickness in pixels (>= 2), got {width!r}", "recover.width")
+    spread = recover.get("spread", 0.0)
+    if not isinstance(spread, (int, float)) or isinstance(spread, bool) or spread < 0:
+        fail(f"recover.spread must be a factor >= 0 (0: off), got {spread!r}", "recover.spread")
     refine = recover.get("refine", 0)
     if not isinstance(refine, int) or isinstance(refine, bool) or refine < 0:
         fail(f"recover.refine must be a number of runs (0: off), got {refine!r}", "recover.refine")
@@ -371,7 +380,8 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
                         elitist=bool(p.get("elitist", True)), jump_pairs=jump_pairs,
                         jump_fraction=float(fraction), jump_size=float(size), recover_ratio=float(ratio),
                         recover_window=int(window), recover_std=float(rstd), recover_residual=int(residual),
-                        recover_width=int(width), recover_refine=int(refine), sigma_scale=tuple(sorted(sigma_scale.items())),
+                        recover_width=int(width), recover_spread=float(spread), recover_refine=int(refine),
+                        sigma_scale=tuple(sorted(sigma_scale.items())),
                         proposals=proposals)
     if cfg.diffusion not in DIFFUSION:
         fail(f"diffusion must be one of {DIFFUSION}, got {cfg.diffusion!r}", "diffusion")

@@ -291,14 +291,17 @@ class Tracker:
         or leaves a mismatch ``recover_width`` px thick in some camera
         (:func:`~..observe.masks.thick_residual`) more than ``recover_residual`` pixels larger
         than the smallest of the last uninformed frames' (0 before there are
-        ``RECOVER_MIN_HISTORY``), search the frame again from the set the sampler ended with, at
+        ``RECOVER_MIN_HISTORY``) plus ``recover_spread`` times the excess of their median over
+        that smallest, search the frame again from the set the sampler ended with, at
         ``recover_std`` times the diffusion, and keep the better fitting of the two sets.  The
         smallest recent mismatch is what every frame leaves (shadows or a ghost of the subject
         on real footage; nothing on clean masks), so that only a new mismatch calls for the
-        search.  ``err``: the estimate's shape error e_s at full resolution.  Returns the
-        frame's flags, the e_s of the estimate it keeps and that estimate's thick mismatch (None
-        without the residual test).  The residual test costs one render (two where the second
-        search fits better), the second search the evaluations of a frame.  With the preset's
+        search; the spread allows for masks whose noise changes the mismatch from frame to
+        frame (spurious blobs), where the smallest alone would send every frame to the search.
+        ``err``: the estimate's shape error e_s at full resolution.  Returns the frame's flags,
+        the e_s of the estimate it keeps and that estimate's thick mismatch (None without the
+        residual test).  The residual test costs one render (two where the second search fits
+        better), the second search the evaluations of a frame.  With the preset's
         ``proposals`` (:mod:`.limb_proposals`) the second search starts from the set with limbs
         found in the silhouettes copied into some particles (flag ``proposed``); with
         ``recover_refine`` the sampler then runs up to that many more times from the better set
@@ -312,8 +315,11 @@ class Tracker:
                 and err > cfg.recover_ratio * float(np.median(self._recent)) * n_fg)
         residual = self._residual(obs) if cfg.recover_residual > 0 else None
         if residual is not None:
-            usual = min(self._residuals) if len(self._residuals) >= known else 0
-            poor = poor or residual > usual + cfg.recover_residual
+            usual, spread = 0, 0.0
+            if len(self._residuals) >= known:
+                usual = min(self._residuals)
+                spread = cfg.recover_spread * (float(np.median(self._residuals)) - usual)
+            poor = poor or residual > usual + cfg.recover_residual + spread
         flags = []
         if poor:
             flags = ["retried"]
