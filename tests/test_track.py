@@ -355,11 +355,13 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     assert (default.proposals.probes, default.proposals.tolerance) == (8, 0.05)      # and probing proposals
     assert (robust.proposals.probes, robust.proposals.tolerance) == (0, 0.0)
     assert replace(default, name=robust.name, description=robust.description, diffusion="constant",
-                   proposals=robust.proposals, recover_spread=0.0) == robust
+                   proposals=robust.proposals, recover_spread=0.0, recover_refine=0) == robust
     assert default.recover_spread == 1.0 and robust.recover_spread == 0.0     # noisy masks: see the README
+    assert default.recover_refine == 1 and "refined by up to 1 more run" in default.summary()
     assert replace(default.proposals, probes=0, tolerance=0.0) == robust.proposals
-    thorough = load_sampler("bihs_thorough", space)      # bihs_csd searching again above the median
-    assert replace(thorough, name=default.name, description=default.description, recover_ratio=1.3) == default
+    thorough = load_sampler("bihs_thorough", space)      # bihs_csd searching again above the median, unrefined
+    assert replace(thorough, name=default.name, description=default.description, recover_ratio=1.3,
+                   recover_refine=1) == default
     assert thorough.recover_ratio == 1.0
     for recover, msg in [("{ratio: 0.5}", r"recover\.ratio.*0 \(off\) or >= 1"),
                          ("{ratio: 1.5, window: 0}", r"recover\.window.*positive"),

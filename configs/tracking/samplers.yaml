@@ -214,18 +214,24 @@ presets:
       Its thick-mismatch test allows for the spread of the recent frames' mismatch
       (recover.spread 1), so that noisy masks, whose blobs come and go, no longer send every
       frame to the second search; clean masks mostly leave none, and their tracks change little
-      (on the whole CMU sessions the test decided otherwise in 10 of 7,323 frames)
+      (on the whole CMU sessions the test decided otherwise in 10 of 7,323 frames).  Since stop
+      35 a frame searched again is refined by one more run of the strategy where that fits
+      better (recover.refine 1); fewer frames over 100 mm on the CMU kicks (99 of 3,660 against
+      132), lower mean errors on the kicks, the sessions, the clips, the demo and the noisy
+      realism scene (there with larger per-frame maxima), at a fifth to a half more
+      evaluations per frame (see the README)
     diffusion: covariance
-    recover: &csd_recover {<<: *robust_recover, spread: 1}
+    recover: &csd_recover {<<: *robust_recover, spread: 1, refine: 1}
     proposals: {<<: *robust_proposals, probes: 8, tolerance: 0.05}
 
   bihs_thorough:
     <<: *csd
-    description: bihs_csd searching again every frame that fits worse than the median of the
-      last 50 (recover.ratio 1 instead of 1.3), about three in four frames of the CMU kicks
-      instead of two in five; fewer of the kicks' frames over 100 mm than bihs_csd, at
-      three to four times its time per frame (see the README)
-    recover: {<<: *csd_recover, ratio: 1.0}
+    description: bihs_csd without the refinement (recover.refine 0) searching again every frame
+      that fits worse than the median of the last 50 (recover.ratio 1 instead of 1.3), about
+      three in four frames of the CMU kicks instead of two in five; as many of the kicks' frames
+      over 100 mm as bihs_csd with its refinement, at three to four times the time per frame of
+      bihs_csd without it (see the README)
+    recover: {<<: *csd_recover, ratio: 1.0, refine: 0}
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41
