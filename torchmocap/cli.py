@@ -269,7 +269,7 @@ def _parser() -> argparse.ArgumentParser:
                    "for noisy masks, and the refinement of bihs_refine: lower mean errors and fewer "
                    "frames lost in fast motion at a fifth to a half more evaluations), bihs_thorough "
                    "(bihs_csd unrefined, searching again every frame that fits worse than the recent "
-                   "median: about as many frames lost as bihs_csd at several times its time per frame), "
+                   "median: about as many frames lost as bihs_csd, a slower median frame), "
                    "bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s; on real "
                    "footage use bihs)")
     t.add_argument("--presets-file", help="another presets YAML file (same format)")

@@ -229,8 +229,8 @@ presets:
     description: bihs_csd without the refinement (recover.refine 0) searching again every frame
       that fits worse than the median of the last 50 (recover.ratio 1 instead of 1.3), about
       three in four frames of the CMU kicks instead of two in five; as many of the kicks' frames
-      over 100 mm as bihs_csd with its refinement, at three to four times the time per frame of
-      bihs_csd without it (see the README)
+      over 100 mm as bihs_csd with its refinement at somewhat fewer evaluations, but a slower
+      median frame, fewer runs within 99 % and a higher mean error (see the README)
     recover: {<<: *csd_recover, ratio: 1.0, refine: 0}
 
   bihs_thesis:
