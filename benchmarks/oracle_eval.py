@@ -34,7 +34,7 @@ from _results import complete, write_summary
 from tracking_eval import HELDOUT, scene
 
 from torchmocap.track.particles import ParticleSet
-from torchmocap.track.run import TrackOptions, _Run
+from torchmocap.track.run import TrackOptions, TrackRun
 
 OUT = Path(__file__).resolve().parent / "results" / "oracle"
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu"
@@ -47,7 +47,7 @@ def held_run(scene_path: Path, out: Path, parts: tuple[str, ...], preset: str, s
     """Track ``scene_path`` into ``out`` with the reduced parameters of ``parts`` held at the
     truth (as the module docstring says); returns the run's joint-error summary."""
     if not complete(out, "track.json"):
-        run = _Run(scene_path, out, TrackOptions(preset=preset, seed=seed), resume=False)
+        run = TrackRun(scene_path, out, TrackOptions(preset=preset, seed=seed), resume=False)
         tr = run.tracker
         idx = [i for i, n in enumerate(tr.space.names) if n.split(".")[0] in parts]
         samplers = {id(s): s for s in [tr.sampler, tr.retry, *tr.samplers.values()] if s is not None}

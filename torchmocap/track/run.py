@@ -254,7 +254,7 @@ def _read_frames(path: Path) -> list[dict]:
     return [json.loads(line) for line in _read_lines(path)]
 
 
-class _Run:
+class TrackRun:
     """One person's tracking run: set up by the constructor (which, with ``resume``, reads the
     frames already finished in ``out``), started by :meth:`open` (the saved state restored),
     then one frame per :meth:`step`; :meth:`finish` writes the exports of a complete run,
@@ -451,7 +451,7 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
     """Track a dataset (scene or mask folder) into the result folder ``out``."""
     if opts.people:
         raise InputError("several people are tracked together by track_people(), not track()")
-    run = _Run(dataset, out, opts, resume)
+    run = TrackRun(dataset, out, opts, resume)
     run.open()
     bar = tqdm(range(run.next_frame, run.stop), desc="tracking", unit="frame", disable=not progress,
                initial=len(run.rows), total=run.stop - opts.start)
@@ -492,7 +492,7 @@ def track_people(dataset: str | Path, out: str | Path, opts: TrackOptions, *,
     if not isinstance(open_dataset(dataset, opts.fps), SceneData):
         raise InputError("--people needs a synthetic scene (other datasets hold no ground truth per person)")
     out = Path(out)
-    runs = {p: _Run(dataset, out / f"person{p}", replace(opts, person=p), resume) for p in people}
+    runs = {p: TrackRun(dataset, out / f"person{p}", replace(opts, person=p), resume) for p in people}
     live = {p: LiveBody(r.model, r.scale, r.data.cameras, r.template, {row["frame"]: row["pose"] for row in r.rows})
             for p, r in runs.items()}
     for i, p in enumerate(people):       # the people before p in a frame are seen at that frame, the rest one before
