@@ -28,7 +28,8 @@ Steps (all cached in benchmarks/results/pose2sim/):
    ``--exclude-margin`` of REFINED_MARGIN px instead of 10: the first exclusion's track lost the
    standing leg, so the leg was learned as background again, and its 10 px margin left a fringe
    of never-learned (foreground) pixels around every part that hardly moves; the completion
-   track covers the leg, and its smaller margin keeps the fringe thin.  Track that as in step 5.
+   track covers the leg, and its smaller margin keeps the fringe thin.  Track that as in step 5,
+   with ``bihs`` (the runs above) and with the default preset of ``torchmocap track``.
 7. Control: the same tracker on masks rendered from the retargeted poses themselves
    (synthetic, noise-free).  It shows what the tracker does with these cameras and this body
    when the masks are right; it is NOT a result on real footage.
@@ -55,6 +56,7 @@ from _results import complete, write_summary
 from torchmocap import api
 from torchmocap.body import BodyModel
 from torchmocap.body.outer import OuterShape, world_ellipsoids
+from torchmocap.config import DEFAULT_PRESET
 from torchmocap.evaluate.metrics import summarise
 from torchmocap.evaluate.plots import plot_errors
 from torchmocap.io.masks import open_dataset
@@ -147,10 +149,10 @@ def segmented(name: str, **kw) -> Path:
     return OUT / name
 
 
-def tracked(dataset: Path, run: Path, first: int, init: Path, n: int, **options) -> Path:
+def tracked(dataset: Path, run: Path, first: int, init: Path, n: int, preset: str = "bihs", **options) -> Path:
     if not complete(run, "track.json"):
         api.track_dataset(dataset, run, frames=f"{first}:{n}", init=str(init), body=str(init), fps=FPS,
-                          preset="bihs", resume=run.exists(), **options)
+                          preset=preset, resume=run.exists(), **options)
     return run
 
 
@@ -164,6 +166,12 @@ def offsets(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
 def distances(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
     """``(m, 12)`` mm between a run's joints and Pose2Sim's keypoints."""
     return np.linalg.norm(offsets(run, theirs, names), axis=-1)
+
+
+def shoulder_width(positions: np.ndarray) -> float:
+    """Mean distance (mm) between the shoulders of ``(T, 12, 3)`` compared joints (m)."""
+    i, k = JOINTS.index("LShoulder"), JOINTS.index("RShoulder")
+    return float(np.linalg.norm(positions[:, i] - positions[:, k], axis=-1).mean() * 1000.0)
 
 
 def lowest_point(poses_file: Path) -> np.ndarray:
@@ -213,6 +221,8 @@ def main() -> None:
             ("real footage: the same, environment model, foreground completion", excluded, completed, completion),
             (f"real footage: segmented again around the completion track ({REFINED_MARGIN} px margin), "
              "the same tracking", refined, OUT / "track_refined", completion),
+            (f"real footage: the same masks and tracking with the default preset {DEFAULT_PRESET}", refined,
+             OUT / "track_refined_default", {**completion, "preset": DEFAULT_PRESET}),
             ("control: masks rendered from the retargeted keypoints", control, OUT / "control_track", {})):
         tracked(dataset, run, first, init, n, **options)
         iou = best_shift(sil, open_dataset(dataset, FPS), [shift])[1][shift]
@@ -228,6 +238,7 @@ def main() -> None:
         rows.append({"run": label, "frames": len(d), "mask_iou": iou, "per_seed_mean": per_seed,
                      "mean_offset_mm": off.reshape(-1, 3).mean(0).round(1).tolist(),
                      "lowest_point_mm": float(np.median(lowest_point(run / "poses.npz")) * 1000.0),
+                     "shoulder_width_mm": shoulder_width(joints(run / "poses.npz", names)),
                      "per_joint_mm": dict(zip(JOINTS, d.mean(0).round(1).tolist())), **e.as_dict()})
     retargeted = np.linalg.norm(joints(fit, names) - theirs, axis=-1) * 1000.0
     plot_errors(OUT / "distances.png", curves, FPS, first,
@@ -248,16 +259,18 @@ def main() -> None:
              "calibration's ground plane, the floor); lowest point: median over frames of the height of our "
              "body's lowest surface point (the body retargeted onto Pose2Sim's keypoints: "
              f"{np.median(lowest_point(fit)) * 1000:.0f} mm).", "",
+             "Shoulder width: mean distance between our shoulder joints (Pose2Sim's keypoints: "
+             f"{shoulder_width(theirs):.0f} mm; the retargeted body: {shoulder_width(joints(fit, names)):.0f} mm).", "",
              "| run | frames | mask IoU | mean distance (mm) | per seed (mm) | mean over seeds (mm) | "
              "mean of per-frame max | frames max <= 100 mm | mean offset x/y/z (mm) | lowest point (mm) | "
-             + " | ".join(JOINTS) + " |",
-             "|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
+             "shoulder width (mm) | " + " | ".join(JOINTS) + " |",
+             "|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
     for r in rows:
         seeds = " / ".join(f"{v:.1f}" for v in r["per_seed_mean"])
         lines.append(f"| {r['run']} | {r['frames']} | {r['mask_iou']:.3f} | {r['mean']:.1f} | {seeds} | "
                      f"{np.mean(r['per_seed_mean']):.1f} | {r['mean_of_max']:.1f} | "
                      f"{100 * r['frac_max_le_100']:.1f} % | {' / '.join(f'{v:.0f}' for v in r['mean_offset_mm'])} | "
-                     f"{r['lowest_point_mm']:.0f} | "
+                     f"{r['lowest_point_mm']:.0f} | {r['shoulder_width_mm']:.0f} | "
                      + " | ".join(f"{r['per_joint_mm'][j]:.0f}" for j in JOINTS) + " |")
     write_summary(OUT, lines, {"shift": shift, "iou_by_shift": ious, "retarget_residual_mm": float(retargeted.mean()),
                                "runs": rows})
