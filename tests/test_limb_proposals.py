@@ -62,9 +62,9 @@ def test_the_default_proposes_all_four_limbs_and_bad_settings_are_named(tmp_path
     with pytest.raises(InputError, match="not below"):
         limb_of(model, space, cfg.limbs[0][0], cfg.limbs[2][1])
     got = _preset(tmp_path, space, "proposals: {limbs: [[up, low]], draws: 100, keep: 10, lower_draws: 5, "
-                                   "render: 8, share: 0.5, probes: 4, tolerance: 0.02}").proposals
-    assert (got.draws, got.keep, got.lower_draws, got.render, got.share, got.probes, got.tolerance) == \
-        (100, 10, 5, 8, 0.5, 4, 0.02)
+                                   "render: 8, share: 0.5, probes: 4, tolerance: 0.02, separate: true}").proposals
+    assert (got.draws, got.keep, got.lower_draws, got.render, got.share, got.probes, got.tolerance, got.separate) == \
+        (100, 10, 5, 8, 0.5, 4, 0.02, True)
     for key, msg in [("proposals: {limbs: [[up, arms]]}", r"proposals\.limbs\[0\].*unknown partition"),
                      ("proposals: {limbs: [up, low]}", r"proposals\.limbs.*\[upper, lower\]"),
                      ("proposals: {limbs: [[up, up]]}", r"proposals\.limbs\[0\].*share parameters"),
@@ -74,6 +74,7 @@ def test_the_default_proposes_all_four_limbs_and_bad_settings_are_named(tmp_path
                      ("proposals: {limbs: [[up, low]], share: 0}", r"proposals\.share.*\(0, 1\]"),
                      ("proposals: {limbs: [[up, low]], probes: -1}", r"proposals\.probes.*>= 0"),
                      ("proposals: {limbs: [[up, low]], tolerance: -0.1}", r"proposals\.tolerance.*>= 0"),
+                     ("proposals: {limbs: [[up, low]], separate: 1}", r"proposals\.separate.*true or false"),
                      ("proposals: {limbs: [[up, low]], tries: 3}", r"proposals.*mapping with the key limbs")]:
         with pytest.raises(FormatError, match=msg):
             _preset(tmp_path, space, key)
@@ -247,6 +248,39 @@ def test_the_second_search_of_a_frame_with_a_lost_arm_starts_from_the_proposals(
     (flags, kept, off, n), (flags0, kept0, off0, n0) = results[True], results[False]
     assert flags == ["retried", "proposed", "recovered"] and off < 0.05 and kept < kept0
     assert "proposed" not in flags0 and off0 > 0.05 and n0 + 256 < n < n0 + 256 + 50
+
+
+def test_separate_proposals_are_searched_apart_from_the_set_without_them(model, space, cameras):
+    """``separate``: the second search runs from the set without the candidates, then once more
+    from the set in which the share of particles (here all) took them, and the better fitting
+    estimate stays: the lost arm comes back, and the frame costs one search more than a
+    search from the mixed set (the candidates' renders and the changed particles alike)."""
+    from dataclasses import replace
+    from torchmocap.track.particles import ParticleSet
+    tr, truth, lost, fg, chain = _lost_arm(model, space, *cameras)
+    jt = tr.fk(truth[None]).translations[0][chain]
+    obs = tr.renderer.observe(fg)
+    n_fg = int(obs.n_foreground.sum())
+    P = tr.proposer
+    results = {}
+    for mode in ("mixed", "separate", "none"):
+        tr.proposer = None if mode == "none" else P
+        P.config = replace(P.config, share=1.0, separate=mode == "separate")
+        x = lost[None].repeat(50, 1)
+        tr.particles, tr.last = ParticleSet(x, tr.score(x, obs), ParticleSet.uniform(x).log_w), lost.clone()
+        err = int(tr.score(lost[None], obs)[0])
+        score = FrameScore(tr, obs)
+        flags, kept, _ = tr._recover(obs, n_fg, err, score, torch.Generator().manual_seed(1))
+        off = float((tr.fk(tr.last[None]).translations[0][chain] - jt).norm(dim=-1).max())
+        results[mode] = (flags, kept, off, score.evaluations)
+    flags, kept, off, n = results["separate"]
+    assert flags == ["retried", "proposed", "recovered"] and off < 0.05 and kept < results["none"][1]
+    search = results["none"][3]                       # one second search from 50 particles
+    assert n == results["mixed"][3] + search == 2 * search + 256 + 50
+    robust = load_sampler("bihs_robust", space)
+    assert "searched apart from the set without them" in replace(
+        robust, proposals=replace(P.config, separate=True)).summary()
+    assert "searched apart" not in robust.summary()
 
 
 def test_probes_rank_each_upper_draw_with_its_best_lower_draw_as_a_loop_over_draws_does(model, space, cameras):

@@ -750,15 +750,17 @@ def test_resume_refuses_a_preset_edited_since(scene, tmp_path):
 
 
 def test_resume_accepts_limb_proposals_recorded_before_probes(scene, tmp_path):
-    """Runs of a preset with limb proposals recorded before ``probes`` and ``tolerance``
-    existed resume (they ran with neither); a run recorded with other probes does not."""
+    """Runs of a preset with limb proposals recorded before ``probes``, ``tolerance``,
+    ``separate`` and ``recover.spread`` existed resume (they ran with none of them); a run
+    recorded with other probes does not."""
     opts = TrackOptions(preset="bihs_robust", particles_scale=0.1, stop=2)
     track(scene, tmp_path / "r", opts, progress=False)
     path = tmp_path / "r" / "track.json"
     meta = json.loads(path.read_text())
     assert meta["sampler_settings"]["proposals"]["probes"] == 0
-    for key in ("probes", "tolerance"):
+    for key in ("probes", "tolerance", "separate"):
         del meta["sampler_settings"]["proposals"][key]
+    del meta["sampler_settings"]["recover_spread"]
     path.write_text(json.dumps(meta))
     assert track(scene, tmp_path / "r", opts, resume=True, progress=False).resumed_from == 2
     meta["sampler_settings"]["proposals"]["probes"] = 8

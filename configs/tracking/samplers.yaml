@@ -50,17 +50,18 @@
 #     flag: refined): a fast frame's search stops short of the fit, and the frames after it
 #     start from there
 #   proposals: {limbs: [[upper, lower], ...], draws: n, keep: k, lower_draws: m, render: r,
-#     share: q, probes: p, tolerance: t}  limb proposals from the silhouettes for the second
-#     search (ours, needs `recover`): per limb, n draws of the `upper` partition's parameters
-#     within the joint limits (the rest of the body at the estimate) are ranked by how many
-#     points of the upper segment's axis fall on the foreground in every camera (twice on
+#     share: q, probes: p, tolerance: t, separate: s}  limb proposals from the silhouettes for the
+#     second search (ours, needs `recover`): per limb, n draws of the `upper` partition's
+#     parameters within the joint limits (the rest of the body at the estimate) are ranked by how
+#     many points of the upper segment's axis fall on the foreground in every camera (twice on
 #     foreground the rest of the body leaves uncovered; with p > 0, plus the best of p draws of
 #     the `lower` partition for it, ranked as below: an upper arm in front of the torso scores
 #     alike everywhere), the best k draw the `lower` partition m times each, ranked by the lower
 #     segments' points, and the best r are rendered; where the best of them fits better than the
 #     estimate (or worse by at most the share t of its shape error), a share q of the particles
-#     takes its limb before the second search (stats.csv flag: proposed).  Defaults 3000, 30,
-#     150, 64, 0.3, 0, 0
+#     takes its limb before the second search (stats.csv flag: proposed); with `separate: true`
+#     the second search runs from the set without them and then once more from that set, and the
+#     better fitting estimate stays.  Defaults 3000, 30, 150, 64, 0.3, 0, 0, false
 
 # Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
 # couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.

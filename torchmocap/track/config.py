@@ -61,7 +61,10 @@ class ProposalConfig:
     upper segments, each ranked with the best of ``probes`` lower draws made for it (0: by its
     own segment alone), of which the best ``keep`` draw ``lower_draws`` lower ones each, the
     best ``render`` candidates are rendered, and a share ``share`` of the particles takes the
-    best where its shape error is below ``1 + tolerance`` times the estimate's."""
+    best where its shape error is below ``1 + tolerance`` times the estimate's.  With
+    ``separate`` that set is searched on its own, after a search from the set without the
+    candidates (the better fitting estimate stays); otherwise it is the second search's only
+    start."""
 
     limbs: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]
     draws: int = 3000
@@ -71,6 +74,7 @@ class ProposalConfig:
     share: float = 0.3
     probes: int = 0
     tolerance: float = 0.0
+    separate: bool = False
 
     @property
     def evaluations(self) -> int:
@@ -192,7 +196,8 @@ class SamplerConfig:
             tolerance = f", taken up to {100 * p.tolerance:g} % worse than the estimate" if p.tolerance else ""
             lines.append(f"  limb proposals in the second search: {len(p.limbs)} limbs, {p.draws} upper{probes} x "
                          f"{p.keep} kept x {p.lower_draws} lower draws, {p.render} rendered per limb "
-                         f"({p.evaluations} per searched frame), share {p.share:g}{tolerance}")
+                         f"({p.evaluations} per searched frame), share {p.share:g}{tolerance}"
+                         + (", searched apart from the set without them" if p.separate else ""))
         if self.sigma_scale:
             factors = sorted({f for _, f in self.sigma_scale})
             lines.append(f"  motion model: the sigma of {len(self.sigma_scale)} parameters times "
@@ -404,7 +409,7 @@ def load_sampler(name: str, space: PoseSpace, path: str | Path | None = None) ->
 def _proposals(spec, resolve, fail) -> ProposalConfig | None:
     """The preset key ``proposals`` (see :class:`ProposalConfig`); limbs of which the d.o.f. set
     lacks the upper or the lower parameters are left out (None if all are)."""
-    keys = ("limbs", "draws", "keep", "lower_draws", "render", "share", "probes", "tolerance")
+    keys = ("limbs", "draws", "keep", "lower_draws", "render", "share", "probes", "tolerance", "separate")
     if not isinstance(spec, dict) or set(spec) - set(keys) or "limbs" not in spec:
         fail(f"proposals must be a mapping with the key limbs and optionally {', '.join(keys[1:])}", "proposals")
     items = spec["limbs"]
@@ -439,5 +444,8 @@ def _proposals(spec, resolve, fail) -> ProposalConfig | None:
     share = spec.get("share", defaults.share)
     if not isinstance(share, (int, float)) or isinstance(share, bool) or not 0 < share <= 1:
         fail(f"proposals.share must be in (0, 1], got {share!r}", "proposals.share")
+    separate = spec.get("separate", defaults.separate)
+    if not isinstance(separate, bool):
+        fail(f"proposals.separate must be true or false, got {separate!r}", "proposals.separate")
     return ProposalConfig(tuple(limbs), share=float(share), probes=probes, tolerance=float(tolerance),
-                          **counts) if limbs else None
+                          separate=separate, **counts) if limbs else None

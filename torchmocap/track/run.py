@@ -154,9 +154,9 @@ def _atomic_json(path: Path, data: dict) -> None:
 #: options added since runs were first written, with the values that give the older behaviour
 LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0, "people": [], "complete_foreground": 0}
 #: sampler settings added since they were first recorded, at the values runs before them used
-LEGACY_SAMPLER_SETTINGS = {"sigma_scale": [], "proposals": None, "recover_refine": 0}
+LEGACY_SAMPLER_SETTINGS = {"sigma_scale": [], "proposals": None, "recover_refine": 0, "recover_spread": 0.0}
 #: keys of the limb proposals added since they were first recorded, likewise
-LEGACY_PROPOSAL_SETTINGS = {"probes": 0, "tolerance": 0.0}
+LEGACY_PROPOSAL_SETTINGS = {"probes": 0, "tolerance": 0.0, "separate": False}
 #: options that only matter to runs with a motion model
 MOTION_OPTIONS = ("match_features", "match_radius", "joint_motion")
 

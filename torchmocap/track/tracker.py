@@ -303,7 +303,9 @@ class Tracker:
         residual test).  The residual test costs one render (two where the second search fits
         better), the second search the evaluations of a frame.  With the preset's
         ``proposals`` (:mod:`.limb_proposals`) the second search starts from the set with limbs
-        found in the silhouettes copied into some particles (flag ``proposed``); with
+        found in the silhouettes copied into some particles (flag ``proposed``), or with their
+        ``separate`` runs from the set as it is and then once more from that set (the
+        evaluations of one more frame; each run kept where it fits better); with
         ``recover_refine`` the sampler then runs up to that many more times from the better set
         at its own diffusion, each run kept while it fits better (flag ``refined``; the
         evaluations of a frame each)."""
@@ -323,12 +325,19 @@ class Tracker:
         flags = []
         if poor:
             flags = ["retried"]
-            start = self.particles
+            start, proposed = self.particles, None
             if self.proposer is not None:
-                start, moved = self.proposer.inject(start, self.last, err, obs, score, gen)
+                injected, moved = self.proposer.inject(start, self.last, err, obs, score, gen)
                 if moved:
                     flags.append("proposed")
+                    if self.proposer.config.separate:
+                        proposed = injected
+                    else:
+                        start = injected
             err, recovered = self._search(self.retry, start, score, gen, obs, err)
+            if proposed is not None:
+                err, kept = self._search(self.retry, proposed, score, gen, obs, err)
+                recovered = recovered or kept
             refined = 0
             while refined < cfg.recover_refine:
                 err, kept = self._search(self.sampler, self.particles, score, gen, obs, err)
