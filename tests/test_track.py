@@ -353,15 +353,17 @@ def test_recovery_settings_resolve_and_bad_ones_are_named(tmp_path, space):
     default = load_sampler(TrackOptions().preset, space)     # bihs_robust with covariance-scaled diffusion
     assert default.name == "bihs_csd" and default.diffusion == "covariance" and robust.diffusion == "constant"
     assert (default.proposals.probes, default.proposals.tolerance) == (8, 0.05)      # and probing proposals
+    assert (default.proposals.share, default.proposals.separate) == (1.0, True)       # searched on their own
     assert (robust.proposals.probes, robust.proposals.tolerance) == (0, 0.0)
     assert replace(default, name=robust.name, description=robust.description, diffusion="constant",
                    proposals=robust.proposals, recover_spread=0.0, recover_refine=0) == robust
     assert default.recover_spread == 1.0 and robust.recover_spread == 0.0     # noisy masks: see the README
     assert default.recover_refine == 1 and "refined by up to 1 more run" in default.summary()
-    assert replace(default.proposals, probes=0, tolerance=0.0) == robust.proposals
-    thorough = load_sampler("bihs_thorough", space)      # bihs_csd searching again above the median, unrefined
+    assert replace(default.proposals, probes=0, tolerance=0.0, share=0.3, separate=False) == robust.proposals
+    thorough = load_sampler("bihs_thorough", space)      # bihs_csd searching again above the median, unrefined,
     assert replace(thorough, name=default.name, description=default.description, recover_ratio=1.3,
-                   recover_refine=1) == default
+                   recover_refine=1, proposals=default.proposals) == default
+    assert thorough.proposals == replace(default.proposals, share=0.3, separate=False)   # one mixed search
     assert thorough.recover_ratio == 1.0
     for recover, msg in [("{ratio: 0.5}", r"recover\.ratio.*0 \(off\) or >= 1"),
                          ("{ratio: 1.5, window: 0}", r"recover\.window.*positive"),

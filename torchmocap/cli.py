@@ -265,11 +265,12 @@ def _parser() -> argparse.ArgumentParser:
                    "flagged retried/proposed/recovered in stats.csv; on real footage bihs does better), "
                    "bihs_refine (bihs_robust with one more run on each frame searched again, flagged "
                    "refined: lower mean errors at up to a third more evaluations), bihs_csd (bihs_robust "
-                   "with covariance-scaled diffusion, probing limb proposals, a mismatch test that allows "
-                   "for noisy masks, and the refinement of bihs_refine: lower mean errors and fewer "
-                   "frames lost in fast motion at a fifth to a half more evaluations), bihs_thorough "
-                   "(bihs_csd unrefined, searching again every frame that fits worse than the recent "
-                   "median: about as many frames lost as bihs_csd, a slower median frame), "
+                   "with covariance-scaled diffusion, probing limb proposals searched apart from the "
+                   "set without them, a mismatch test that allows for noisy masks, and the refinement "
+                   "of bihs_refine: lower mean errors and fewer frames lost in fast motion at a fifth to "
+                   "a half more evaluations), bihs_thorough (bihs_csd unrefined, its proposals mixed "
+                   "into one second search, searching again every frame that fits worse than the "
+                   "recent median: more frames lost than bihs_csd, a slower median frame), "
                    "bihs_thesis, bihs_adaptive, bihs_fast (default: %(default)s; on real "
                    "footage use bihs)")
     t.add_argument("--presets-file", help="another presets YAML file (same format)")

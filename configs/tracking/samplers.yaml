@@ -220,10 +220,13 @@ presets:
       better (recover.refine 1); fewer frames over 100 mm on the CMU kicks (99 of 3,660 against
       132), lower mean errors on the kicks, the sessions, the clips, the demo and the noisy
       realism scene (there with larger per-frame maxima), at a fifth to a half more
-      evaluations per frame (see the README)
+      evaluations per frame (see the README).  Since stop 36 a frame with a limb proposal is
+      searched twice, from the set without it and from the set with the proposed limb in every
+      particle (proposals.separate, share 1), the better fitting estimate kept; 77 of the CMU
+      kicks' 3,660 frames over 100 mm instead of 99, about as good elsewhere (see the README)
     diffusion: covariance
     recover: &csd_recover {<<: *robust_recover, spread: 1, refine: 1}
-    proposals: {<<: *robust_proposals, probes: 8, tolerance: 0.05}
+    proposals: {<<: *robust_proposals, probes: 8, tolerance: 0.05, share: 1.0, separate: true}
 
   bihs_thorough:
     <<: *csd
@@ -231,8 +234,10 @@ presets:
       that fits worse than the median of the last 50 (recover.ratio 1 instead of 1.3), about
       three in four frames of the CMU kicks instead of two in five; as many of the kicks' frames
       over 100 mm as bihs_csd with its refinement at somewhat fewer evaluations, but a slower
-      median frame, fewer runs within 99 % and a higher mean error (see the README)
+      median frame, fewer runs within 99 % and a higher mean error (see the README); its limb
+      proposals seed the one second search (bihs_csd before stop 36), as measured
     recover: {<<: *csd_recover, ratio: 1.0, refine: 0}
+    proposals: {<<: *robust_proposals, probes: 8, tolerance: 0.05}
 
   bihs_thesis:
     description: BIHS exactly as Fig 4.14 - the first APF over the full state, eqs 4.40-4.41
