@@ -180,6 +180,20 @@ def _lost_arm(model, space, cams, template):
     return tr, truth, lost, fg, chain
 
 
+def _second_search_from_lost(tr, lost, obs, chain, jt):
+    """Put ``tr`` at the lost-arm estimate (50 copies of it as the set) and run the frame's
+    second search (``Tracker._recover``); returns its flags, the kept e_s, the largest distance
+    (m) of the arm's ``chain`` joints from the truth's ``jt`` and the frame's evaluations."""
+    from torchmocap.track.particles import ParticleSet
+    x = lost[None].repeat(50, 1)
+    tr.particles, tr.last = ParticleSet(x, tr.score(x, obs), ParticleSet.uniform(x).log_w), lost.clone()
+    err = int(tr.score(lost[None], obs)[0])
+    score = FrameScore(tr, obs)
+    flags, kept, _ = tr._recover(obs, int(obs.n_foreground.sum()), err, score, torch.Generator().manual_seed(1))
+    off = float((tr.fk(tr.last[None]).translations[0][chain] - jt).norm(dim=-1).max())
+    return flags, kept, off, score.evaluations
+
+
 def test_a_lost_arm_is_found_in_the_silhouettes(model, space, cameras):
     """From an estimate whose left arm is elsewhere, the proposals of that arm rank a candidate
     near the true arm (every joint within 5 cm) among the rendered ones, it fits better than
@@ -232,19 +246,11 @@ def test_the_second_search_of_a_frame_with_a_lost_arm_starts_from_the_proposals(
     tr, truth, lost, fg, chain = _lost_arm(model, space, *cameras)
     jt = tr.fk(truth[None]).translations[0][chain]
     obs = tr.renderer.observe(fg)
-    n_fg = int(obs.n_foreground.sum())
     results = {}
     for proposals in (True, False):
         if not proposals:
             tr.proposer = None
-        from torchmocap.track.particles import ParticleSet
-        x = lost[None].repeat(50, 1)
-        tr.particles, tr.last = ParticleSet(x, tr.score(x, obs), ParticleSet.uniform(x).log_w), lost.clone()
-        err = int(tr.score(lost[None], obs)[0])
-        score = FrameScore(tr, obs)
-        flags, kept, _ = tr._recover(obs, n_fg, err, score, torch.Generator().manual_seed(1))
-        off = float((tr.fk(tr.last[None]).translations[0][chain] - jt).norm(dim=-1).max())
-        results[proposals] = (flags, kept, off, score.evaluations)
+        results[proposals] = _second_search_from_lost(tr, lost, obs, chain, jt)
     (flags, kept, off, n), (flags0, kept0, off0, n0) = results[True], results[False]
     assert flags == ["retried", "proposed", "recovered"] and off < 0.05 and kept < kept0
     assert "proposed" not in flags0 and off0 > 0.05 and n0 + 256 < n < n0 + 256 + 50
@@ -256,23 +262,15 @@ def test_separate_proposals_are_searched_apart_from_the_set_without_them(model, 
     estimate stays: the lost arm comes back, and the frame costs one search more than a
     search from the mixed set (the candidates' renders and the changed particles alike)."""
     from dataclasses import replace
-    from torchmocap.track.particles import ParticleSet
     tr, truth, lost, fg, chain = _lost_arm(model, space, *cameras)
     jt = tr.fk(truth[None]).translations[0][chain]
     obs = tr.renderer.observe(fg)
-    n_fg = int(obs.n_foreground.sum())
     P = tr.proposer
     results = {}
     for mode in ("mixed", "separate", "none"):
         tr.proposer = None if mode == "none" else P
         P.config = replace(P.config, share=1.0, separate=mode == "separate")
-        x = lost[None].repeat(50, 1)
-        tr.particles, tr.last = ParticleSet(x, tr.score(x, obs), ParticleSet.uniform(x).log_w), lost.clone()
-        err = int(tr.score(lost[None], obs)[0])
-        score = FrameScore(tr, obs)
-        flags, kept, _ = tr._recover(obs, n_fg, err, score, torch.Generator().manual_seed(1))
-        off = float((tr.fk(tr.last[None]).translations[0][chain] - jt).norm(dim=-1).max())
-        results[mode] = (flags, kept, off, score.evaluations)
+        results[mode] = _second_search_from_lost(tr, lost, obs, chain, jt)
     flags, kept, off, n = results["separate"]
     assert flags == ["retried", "proposed", "recovered"] and off < 0.05 and kept < results["none"][1]
     search = results["none"][3]                       # one second search from 50 particles
