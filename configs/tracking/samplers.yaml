@@ -60,8 +60,8 @@
 #     segments' points, and the best r are rendered; where the best of them fits better than the
 #     estimate (or worse by at most the share t of its shape error), a share q of the particles
 #     takes its limb before the second search (stats.csv flag: proposed); with `separate: true`
-#     the second search runs from the set without them and then once more from that set, and the
-#     better fitting estimate stays.  Defaults 3000, 30, 150, 64, 0.3, 0, 0, false
+#     the second search runs from the set without them and then once more from the set that
+#     took them, and the better fitting estimate stays.  Defaults 3000, 30, 150, 64, 0.3, 0, 0, false
 
 # Coupled spine parameters (LS, US, HS) and, for the uncoupled `full` set, the joints they
 # couple (LS: ULW, OLW; US: UBW, OBW, UHW; HS: OHW, KO) and the chest BRK.

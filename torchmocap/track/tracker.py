@@ -303,9 +303,9 @@ class Tracker:
         residual test).  The residual test costs one render (two where the second search fits
         better), the second search the evaluations of a frame.  With the preset's
         ``proposals`` (:mod:`.limb_proposals`) the second search starts from the set with limbs
-        found in the silhouettes copied into some particles (flag ``proposed``), or with their
-        ``separate`` runs from the set as it is and then once more from that set (the
-        evaluations of one more frame; each run kept where it fits better); with
+        found in the silhouettes copied into some particles (flag ``proposed``), or, with their
+        ``separate``, from the set as it is and then once more from the set with the limbs
+        copied in (the evaluations of one more frame; each run kept where it fits better); with
         ``recover_refine`` the sampler then runs up to that many more times from the better set
         at its own diffusion, each run kept while it fits better (flag ``refined``; the
         evaluations of a frame each)."""
