@@ -156,16 +156,15 @@ def tracked(dataset: Path, run: Path, first: int, init: Path, n: int, preset: st
     return run
 
 
-def offsets(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
-    """``(m, 12, 3)`` mm from Pose2Sim's keypoints to a run's joints (video frames first..)."""
-    ours = joints(run / "poses.npz", names)
+def offsets(ours: np.ndarray, theirs: np.ndarray) -> np.ndarray:
+    """``(m, 12, 3)`` mm from Pose2Sim's keypoints to a run's ``joints`` (video frames first..)."""
     m = min(len(ours), len(theirs))
     return (ours[:m] - theirs[:m]) * 1000.0
 
 
 def distances(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
     """``(m, 12)`` mm between a run's joints and Pose2Sim's keypoints."""
-    return np.linalg.norm(offsets(run, theirs, names), axis=-1)
+    return np.linalg.norm(offsets(joints(run / "poses.npz", names), theirs), axis=-1)
 
 
 def shoulder_width(positions: np.ndarray) -> float:
@@ -226,7 +225,8 @@ def main() -> None:
             ("control: masks rendered from the retargeted keypoints", control, OUT / "control_track", {})):
         tracked(dataset, run, first, init, n, **options)
         iou = best_shift(sil, open_dataset(dataset, FPS), [shift])[1][shift]
-        off = offsets(run, theirs, names)
+        ours = joints(run / "poses.npz", names)
+        off = offsets(ours, theirs)
         d = np.linalg.norm(off, axis=-1)
         e = summarise(d)
         curves[label.split(": ")[-1]] = (d.mean(1), d.max(1))
@@ -238,9 +238,10 @@ def main() -> None:
         rows.append({"run": label, "frames": len(d), "mask_iou": iou, "per_seed_mean": per_seed,
                      "mean_offset_mm": off.reshape(-1, 3).mean(0).round(1).tolist(),
                      "lowest_point_mm": float(np.median(lowest_point(run / "poses.npz")) * 1000.0),
-                     "shoulder_width_mm": shoulder_width(joints(run / "poses.npz", names)),
+                     "shoulder_width_mm": shoulder_width(ours),
                      "per_joint_mm": dict(zip(JOINTS, d.mean(0).round(1).tolist())), **e.as_dict()})
-    retargeted = np.linalg.norm(joints(fit, names) - theirs, axis=-1) * 1000.0
+    fitted = joints(fit, names)
+    retargeted = np.linalg.norm(fitted - theirs, axis=-1) * 1000.0
     plot_errors(OUT / "distances.png", curves, FPS, first,
                 title="our joints vs Pose2Sim's keypoints (neither is ground truth)")
     footage_overlay(OUT / "track_refined")
@@ -260,7 +261,7 @@ def main() -> None:
              "body's lowest surface point (the body retargeted onto Pose2Sim's keypoints: "
              f"{np.median(lowest_point(fit)) * 1000:.0f} mm).", "",
              "Shoulder width: mean distance between our shoulder joints (Pose2Sim's keypoints: "
-             f"{shoulder_width(theirs):.0f} mm; the retargeted body: {shoulder_width(joints(fit, names)):.0f} mm).", "",
+             f"{shoulder_width(theirs):.0f} mm; the retargeted body: {shoulder_width(fitted):.0f} mm).", "",
              "| run | frames | mask IoU | mean distance (mm) | per seed (mm) | mean over seeds (mm) | "
              "mean of per-frame max | frames max <= 100 mm | mean offset x/y/z (mm) | lowest point (mm) | "
              "shoulder width (mm) | " + " | ".join(JOINTS) + " |",
