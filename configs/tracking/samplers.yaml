@@ -233,9 +233,10 @@ presets:
     description: bihs_csd without the refinement (recover.refine 0) searching again every frame
       that fits worse than the median of the last 50 (recover.ratio 1 instead of 1.3), about
       three in four frames of the CMU kicks instead of two in five; as many of the kicks' frames
-      over 100 mm as bihs_csd with its refinement at somewhat fewer evaluations, but a slower
-      median frame, fewer runs within 99 % and a higher mean error (see the README); its limb
-      proposals seed the one second search (bihs_csd before stop 36), as measured
+      over 100 mm as stop 35's bihs_csd (98 against 99; bihs_csd since stop 36 has 77) at somewhat
+      fewer evaluations, but a slower median frame, fewer runs within 99 % and a higher mean
+      error (see the README); its limb proposals seed the one second search (bihs_csd before
+      stop 36), as measured
     recover: {<<: *csd_recover, ratio: 1.0, refine: 0}
     proposals: {<<: *robust_proposals, probes: 8, tolerance: 0.05}
 
