@@ -36,7 +36,8 @@ Steps (all cached in benchmarks/results/pose2sim/):
 
 Compared joints: hips, knees, ankles, shoulders, elbows and wrists (our OSL/OSR, USL/USR,
 FUL/FUR, OAL/OAR, UAL/UAR, HAL/HAR of configs/retarget/pose2sim.yaml), per joint and frame the
-3-D distance in mm.
+3-D distance in mm, of the tracked poses and of the same after the temporal smoothing of
+``track --smooth 5`` (thesis 3.4).
 
 Writes benchmarks/results/pose2sim/{summary.md, summary.json, distances.png} and
 track_refined/overlay_footage.mp4 (our model over the footage, for the best real-footage run).
@@ -56,12 +57,13 @@ from _results import complete, write_summary
 from torchmocap import api
 from torchmocap.body import BodyModel
 from torchmocap.body.outer import OuterShape, world_ellipsoids
+from torchmocap.body.smoothing import smooth_poses
 from torchmocap.config import DEFAULT_PRESET
 from torchmocap.evaluate.metrics import summarise
 from torchmocap.evaluate.plots import plot_errors
 from torchmocap.io.masks import open_dataset
 from torchmocap.io.poses import PoseSequence, load_pose_sequence, save_pose_sequence
-from torchmocap.motion.snippets import load_joint_track
+from torchmocap.motion.snippets import JointTrack, load_joint_track
 from torchmocap.render.silhouette import SilhouetteRenderer
 from torchmocap.retarget.fit import load_correspondence
 from torchmocap.retarget.sources import load_source
@@ -74,15 +76,23 @@ TRC = DATA / "pose2sim_output" / "S00_P00_T01_BalancingTrial_0-100.trc"
 SCALE, FPS = 0.25, 60.0
 COMPLETION = 8            # px of --complete-foreground at SCALE
 REFINED_MARGIN = 1        # px of --exclude-margin of the last segmentation (step 6)
+SMOOTH = 5                # frames of the temporal smoothing reported beside the raw tracks (thesis 3.4's window)
 TIGHT = {"eps": 8.0, "brightness": (0.8, 1.15), "shadows": False}
 JOINTS = ("LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle",
           "LShoulder", "LElbow", "LWrist", "RShoulder", "RElbow", "RWrist")
 
 
-def joints(poses_file: Path, names: dict) -> np.ndarray:
-    """``(T, 12, 3)`` positions (m) of the compared joints of a native pose file."""
+def joints(poses_file: Path, names: dict, smooth: int = 0) -> np.ndarray:
+    """``(T, 12, 3)`` positions (m) of the compared joints of a native pose file, after the
+    temporal smoothing of ``track --smooth`` over ``smooth`` frames (0: as tracked)."""
     tables = BodyModel().tables
-    return load_joint_track(poses_file).positions[:, [tables.part_index(names[j]) for j in JOINTS]]
+    if smooth:
+        seq = load_pose_sequence(poses_file)
+        model = seq.model()
+        track = JointTrack.from_poses(model, smooth_poses(model, seq.poses.double(), smooth), seq.fps)
+    else:
+        track = load_joint_track(poses_file)
+    return track.positions[:, [tables.part_index(names[j]) for j in JOINTS]]
 
 
 def posed_body(poses_file: Path):
@@ -162,9 +172,10 @@ def offsets(ours: np.ndarray, theirs: np.ndarray) -> np.ndarray:
     return (ours[:m] - theirs[:m]) * 1000.0
 
 
-def distances(run: Path, theirs: np.ndarray, names: dict) -> np.ndarray:
-    """``(m, 12)`` mm between a run's joints and Pose2Sim's keypoints."""
-    return np.linalg.norm(offsets(joints(run / "poses.npz", names), theirs), axis=-1)
+def distances(run: Path, theirs: np.ndarray, names: dict, smooth: int = 0) -> np.ndarray:
+    """``(m, 12)`` mm between a run's joints (smoothed over ``smooth`` frames, see
+    :func:`joints`) and Pose2Sim's keypoints."""
+    return np.linalg.norm(offsets(joints(run / "poses.npz", names, smooth), theirs), axis=-1)
 
 
 def shoulder_width(positions: np.ndarray) -> float:
@@ -231,11 +242,14 @@ def main() -> None:
         e = summarise(d)
         curves[label.split(": ")[-1]] = (d.mean(1), d.max(1))
         per_seed = [e.mean]
+        smoothed = [float(distances(run, theirs, names, SMOOTH).mean())]
         if options.get("environment"):                 # the best runs again with other seeds
             for seed in range(1, args.seeds):
                 again = tracked(dataset, run.with_name(f"{run.name}_seed{seed}"), first, init, n, seed=seed, **options)
                 per_seed.append(float(distances(again, theirs, names).mean()))
+                smoothed.append(float(distances(again, theirs, names, SMOOTH).mean()))
         rows.append({"run": label, "frames": len(d), "mask_iou": iou, "per_seed_mean": per_seed,
+                     "per_seed_mean_smoothed": smoothed,
                      "mean_offset_mm": off.reshape(-1, 3).mean(0).round(1).tolist(),
                      "lowest_point_mm": float(np.median(lowest_point(run / "poses.npz")) * 1000.0),
                      "shoulder_width_mm": shoulder_width(ours),
@@ -255,7 +269,8 @@ def main() -> None:
              "(how closely our body can follow Pose2Sim's keypoints at all)", "",
              "Mask IoU: the masks' overlap with the retargeted body's silhouettes (a fitted body, not the truth).", "",
              "Mean distance: of seed 0 (the run the other columns describe); the runs with the environment model "
-             f"also with seeds 1-{args.seeds - 1}, and their mean over seeds.", "",
+             f"also with seeds 1-{args.seeds - 1}, and their mean over seeds; smoothed: the same runs after the "
+             f"temporal smoothing of `track --smooth {SMOOTH}` (thesis 3.4, {SMOOTH} frames at 60 Hz).", "",
              "Mean offset: of our joints from Pose2Sim's keypoints, world x/y/z (z up; z = 0 is the "
              "calibration's ground plane, the floor); lowest point: median over frames of the height of our "
              "body's lowest surface point (the body retargeted onto Pose2Sim's keypoints: "
@@ -263,13 +278,16 @@ def main() -> None:
              "Shoulder width: mean distance between our shoulder joints (Pose2Sim's keypoints: "
              f"{shoulder_width(theirs):.0f} mm; the retargeted body: {shoulder_width(fitted):.0f} mm).", "",
              "| run | frames | mask IoU | mean distance (mm) | per seed (mm) | mean over seeds (mm) | "
+             "smoothed, per seed (mm) | smoothed, mean over seeds (mm) | "
              "mean of per-frame max | frames max <= 100 mm | mean offset x/y/z (mm) | lowest point (mm) | "
              "shoulder width (mm) | " + " | ".join(JOINTS) + " |",
-             "|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
     for r in rows:
         seeds = " / ".join(f"{v:.1f}" for v in r["per_seed_mean"])
+        smoothed = " / ".join(f"{v:.1f}" for v in r["per_seed_mean_smoothed"])
         lines.append(f"| {r['run']} | {r['frames']} | {r['mask_iou']:.3f} | {r['mean']:.1f} | {seeds} | "
-                     f"{np.mean(r['per_seed_mean']):.1f} | {r['mean_of_max']:.1f} | "
+                     f"{np.mean(r['per_seed_mean']):.1f} | {smoothed} | {np.mean(r['per_seed_mean_smoothed']):.1f} | "
+                     f"{r['mean_of_max']:.1f} | "
                      f"{100 * r['frac_max_le_100']:.1f} % | {' / '.join(f'{v:.0f}' for v in r['mean_offset_mm'])} | "
                      f"{r['lowest_point_mm']:.0f} | {r['shoulder_width_mm']:.0f} | "
                      + " | ".join(f"{r['per_joint_mm'][j]:.0f}" for j in JOINTS) + " |")
