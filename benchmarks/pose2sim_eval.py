@@ -184,6 +184,17 @@ def shoulder_width(positions: np.ndarray) -> float:
     return float(np.linalg.norm(positions[:, i] - positions[:, k], axis=-1).mean() * 1000.0)
 
 
+def hip_turn(ours: np.ndarray, theirs: np.ndarray) -> float:
+    """Mean angle (deg, about the vertical; positive counter-clockwise seen from above) from the
+    line between Pose2Sim's hip keypoints to the line between our hip joints, ``(T, 12, 3)``
+    compared joints each (frames paired as in :func:`offsets`)."""
+    m = min(len(ours), len(theirs))
+    i, k = JOINTS.index("LHip"), JOINTS.index("RHip")
+    a, b = ours[:m, i] - ours[:m, k], theirs[:m, i] - theirs[:m, k]
+    turn = np.arctan2(a[:, 1], a[:, 0]) - np.arctan2(b[:, 1], b[:, 0])
+    return float(np.degrees(np.angle(np.exp(1j * turn))).mean())
+
+
 def lowest_point(poses_file: Path) -> np.ndarray:
     """``(T,)`` height (m, world z) of the lowest point of a pose file's body surface."""
     centres, axes = world_ellipsoids(*posed_body(poses_file))
@@ -252,7 +263,7 @@ def main() -> None:
                      "per_seed_mean_smoothed": smoothed,
                      "mean_offset_mm": off.reshape(-1, 3).mean(0).round(1).tolist(),
                      "lowest_point_mm": float(np.median(lowest_point(run / "poses.npz")) * 1000.0),
-                     "shoulder_width_mm": shoulder_width(ours),
+                     "shoulder_width_mm": shoulder_width(ours), "hip_turn_deg": hip_turn(ours, theirs),
                      "per_joint_mm": dict(zip(JOINTS, d.mean(0).round(1).tolist())), **e.as_dict()})
     fitted = joints(fit, names)
     retargeted = np.linalg.norm(fitted - theirs, axis=-1) * 1000.0
@@ -277,11 +288,13 @@ def main() -> None:
              f"{np.median(lowest_point(fit)) * 1000:.0f} mm).", "",
              "Shoulder width: mean distance between our shoulder joints (Pose2Sim's keypoints: "
              f"{shoulder_width(theirs):.0f} mm; the retargeted body: {shoulder_width(fitted):.0f} mm).", "",
+             "Hip turn: mean angle about the vertical from the line between Pose2Sim's hip keypoints to the line "
+             f"between our hip joints (the retargeted body: {hip_turn(fitted, theirs):+.1f} deg).", "",
              "| run | frames | mask IoU | mean distance (mm) | per seed (mm) | mean over seeds (mm) | "
              "smoothed, per seed (mm) | smoothed, mean over seeds (mm) | "
              "mean of per-frame max | frames max <= 100 mm | mean offset x/y/z (mm) | lowest point (mm) | "
-             "shoulder width (mm) | " + " | ".join(JOINTS) + " |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
+             "shoulder width (mm) | hip turn (deg) | " + " | ".join(JOINTS) + " |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(JOINTS)]
     for r in rows:
         seeds = " / ".join(f"{v:.1f}" for v in r["per_seed_mean"])
         smoothed = " / ".join(f"{v:.1f}" for v in r["per_seed_mean_smoothed"])
@@ -289,7 +302,7 @@ def main() -> None:
                      f"{np.mean(r['per_seed_mean']):.1f} | {smoothed} | {np.mean(r['per_seed_mean_smoothed']):.1f} | "
                      f"{r['mean_of_max']:.1f} | "
                      f"{100 * r['frac_max_le_100']:.1f} % | {' / '.join(f'{v:.0f}' for v in r['mean_offset_mm'])} | "
-                     f"{r['lowest_point_mm']:.0f} | {r['shoulder_width_mm']:.0f} | "
+                     f"{r['lowest_point_mm']:.0f} | {r['shoulder_width_mm']:.0f} | {r['hip_turn_deg']:+.1f} | "
                      + " | ".join(f"{r['per_joint_mm'][j]:.0f}" for j in JOINTS) + " |")
     write_summary(OUT, lines, {"shift": shift, "iou_by_shift": ious, "retarget_residual_mm": float(retargeted.mean()),
                                "runs": rows})
