@@ -63,7 +63,7 @@ from torchmocap.evaluate.metrics import summarise
 from torchmocap.evaluate.plots import plot_errors
 from torchmocap.io.masks import open_dataset
 from torchmocap.io.poses import PoseSequence, load_pose_sequence, save_pose_sequence
-from torchmocap.motion.snippets import JointTrack, load_joint_track
+from torchmocap.motion.snippets import JointTrack
 from torchmocap.render.silhouette import SilhouetteRenderer
 from torchmocap.retarget.fit import load_correspondence
 from torchmocap.retarget.sources import load_source
@@ -85,14 +85,11 @@ JOINTS = ("LHip", "LKnee", "LAnkle", "RHip", "RKnee", "RAnkle",
 def joints(poses_file: Path, names: dict, smooth: int = 0) -> np.ndarray:
     """``(T, 12, 3)`` positions (m) of the compared joints of a native pose file, after the
     temporal smoothing of ``track --smooth`` over ``smooth`` frames (0: as tracked)."""
-    tables = BodyModel().tables
-    if smooth:
-        seq = load_pose_sequence(poses_file)
-        model = seq.model()
-        track = JointTrack.from_poses(model, smooth_poses(model, seq.poses.double(), smooth), seq.fps)
-    else:
-        track = load_joint_track(poses_file)
-    return track.positions[:, [tables.part_index(names[j]) for j in JOINTS]]
+    seq = load_pose_sequence(poses_file)
+    model = seq.model()
+    poses = smooth_poses(model, seq.poses.double(), smooth) if smooth else seq.poses
+    track = JointTrack.from_poses(model, poses, seq.fps, str(poses_file))
+    return track.positions[:, [model.tables.part_index(names[j]) for j in JOINTS]]
 
 
 def posed_body(poses_file: Path):
