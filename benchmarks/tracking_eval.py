@@ -34,7 +34,7 @@ Result folders are reused (an interrupted experiment continues); delete them to 
 Usage: python benchmarks/tracking_eval.py [--experiments samplers cameras realism clips sessions heldout]
            [--source ../shared/data/cmu/13_29.amc] [--start 20] [--duration 10]
            [--seeds 0 1 2] [--smooth-windows 3 5] [--presets bihs ...] [--preset bihs]
-           [--presets-file my_presets.yaml]
+           [--presets-file my_presets.yaml] [--two-pass]
 """
 from __future__ import annotations
 
@@ -108,21 +108,22 @@ def runs(args, name: str, scenes: dict[str, Path], title: str) -> None:
     """Every preset x scene x seed from the ground truth of frame 0, raw and smoothed; writes
     ``OUT/<name>/summary.md`` (the robustness target per run)."""
     from torchmocap.io.scene import read_scene
-    rows = []
+    rows, tag = [], "_two_pass" if args.two_pass else ""
     for preset in args.presets:
         for session, sc in scenes.items():
             joints = read_scene(sc).joints
             for seed in args.seeds:
-                out = OUT / name / f"{preset}_{session}_seed{seed}"
-                s = api.track_dataset(sc, out, preset=preset, seed=seed, resume=True, presets_file=args.presets_file)
-                rows.append({"preset": preset, "session": session, "seed": seed, "frames": s.frames,
+                out = OUT / name / f"{preset}{tag}_{session}_seed{seed}"
+                s = api.track_dataset(sc, out, preset=preset, seed=seed, resume=True, presets_file=args.presets_file,
+                                      two_pass=args.two_pass)
+                rows.append({"preset": preset + tag, "session": session, "seed": seed, "frames": s.frames,
                              "seconds_per_frame": s.seconds_per_frame, "retried": s.retried,
                              "evaluations_per_frame": s.evaluations_per_frame, **s.errors,
                              **smoothed(out, joints, args.smooth_windows)})
     head = " | ".join(f"--smooth {w}: mean / <= 100 mm" for w in args.smooth_windows)
-    lines = [f"# {', '.join(args.presets)} on {title}, 3 cameras, noise-free, from the ground truth "
-             "of frame 0", ""]
-    for preset in args.presets:
+    lines = [f"# {', '.join(args.presets)}{' with track --two-pass' if args.two_pass else ''} on {title}, "
+             "3 cameras, noise-free, from the ground truth of frame 0", ""]
+    for preset in [p + tag for p in args.presets]:
         sel = [r for r in rows if r["preset"] == preset]
         counts = [f"{sum(r['frac_max_le_100'] >= 0.99 for r in sel)}/{len(sel)} raw"] + \
                  [f"{sum(r[f'smooth{w}']['frac_max_le_100'] >= 0.99 for r in sel)}/{len(sel)} with --smooth {w}"
@@ -142,7 +143,7 @@ def runs(args, name: str, scenes: dict[str, Path], title: str) -> None:
         lines.append(f"| {r['preset']} | {r['session']} | {r['seed']} | {r['frames']} | {r['seconds_per_frame']:.3f} | "
                      f"{r['evaluations_per_frame']:,.0f} | {r['retried']} | "
                      f"{r['mean']:.1f} | {100 * r['frac_max_le_100']:.2f} % | {r['longest_run_over_100']} | {sm} |")
-    write_summary(OUT / name, lines, rows)
+    write_summary(OUT / (name + tag), lines, rows)
 
 
 def report(name: str, rows: list[dict], label_key: str, title: str, fps: float) -> None:
@@ -178,6 +179,10 @@ def main() -> None:
                     "`track --presets-file`); result folders are named by preset, so give your presets "
                     "names of their own")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds of the sessions and heldout experiments")
+    ap.add_argument("--two-pass", action="store_true",
+                    help="the sessions and heldout experiments track with `track --two-pass` (forwards, "
+                    "backwards, merged), into <preset>_two_pass_<sequence>_seed<S>/, summarised in "
+                    "<experiment>_two_pass/")
     ap.add_argument("--smooth-windows", nargs="+", type=int, default=[3, 5],
                     help="smoothing windows the sessions and heldout experiments also evaluate (track --smooth W)")
     args = ap.parse_args()

@@ -340,6 +340,13 @@ def _parser() -> argparse.ArgumentParser:
                    "foreground without the others' silhouettes at their latest estimates (those tracked before "
                    "it in the frame at the new one), except where its own last estimate is in front of them, "
                    "into OUT/person<P>; every other option applies to each")
+    t.add_argument("--two-pass", action="store_true",
+                   help="offline tracking in two passes: track the frames forwards, then backwards from the "
+                   "forward estimate of the last frame (into OUT/backward/), and where the passes disagree "
+                   "(joints over 50 mm apart) keep the pass whose joints move more smoothly; the exports are "
+                   "the merged track's, frames from the backward pass flagged 'backward' in stats.csv.  Twice "
+                   "the time; a limb lost for a few frames in one direction is often kept in the other "
+                   "(the CMU kicks: see the README).  Not with --graph, --learn, --proposal or --people")
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
@@ -578,7 +585,8 @@ def main(argv: list[str] | None = None) -> int:
                           proposal=args.proposal, proposal_informs=args.proposal_informs,
                           match_radius=args.match_radius, match_features=args.match_features,
                           joint_motion=not args.successor_poses,
-                          score_scale=args.score_scale, informed_scale=args.informed_scale)
+                          score_scale=args.score_scale, informed_scale=args.informed_scale,
+                          two_pass=args.two_pass)
             if args.people:
                 res = api.track_people(args.dataset, args.out, args.people, **common)
             else:
@@ -592,6 +600,10 @@ def main(argv: list[str] | None = None) -> int:
                       + f": {s.seconds_per_frame:.3f} s/frame (median), {s.evaluations_per_frame:,.0f} "
                       f"particle evaluations/frame, {s.flagged} flagged frames"
                       + (f", {s.retried} searched again ({s.recovered} fitted better)" if s.retried else ""))
+                if s.two_pass:
+                    print(f"two passes: {s.two_pass['backward_frames']} frames taken from the backward pass "
+                          f"({s.two_pass['disagreeing_frames']} frames in {s.two_pass['disagreeing_stretches']} "
+                          "stretches where the passes disagree); times and evaluations are of both passes")
                 if s.modes and (args.graph or args.learn):
                     print("modes: " + ", ".join(f"{m} {100 * v['share']:.1f} % of frames at "
                                                 f"{v['seconds_per_frame_mean']:.3f} s/frame" for m, v in s.modes.items()))

@@ -16,6 +16,8 @@ Result folder::
     overlay.mp4       with --overlay: the projected model over the masks, cameras tiled
     motion_graph.npz  with --learn: the motion graph grown from this run's uninformed frames
     appearance.npz    with --environment: the learned appearance model (see .environment)
+    backward/, backward_init.npz   with --two-pass: the backward pass and its initial pose; the
+                      exports above are then the merged track's (see .two_pass)
 
 Several people tracked together (:func:`track_people`, ``--people``) write one such folder per
 person, ``OUT/person<P>/``, and ``OUT/people.json`` (the people and their folders).
@@ -79,7 +81,12 @@ class TrackOptions:
     (:class:`.environment.OtherPeople`); people: the people of a joint run
     (:func:`track_people`; each person's own run records it).  score_scale, informed_scale:
     image scales at which uninformed frames and informed and still frames (and every frame of
-    the low_variance control) score their particles (:class:`.tracker.Tracker`).
+    the low_variance control) score their particles (:class:`.tracker.Tracker`).  reverse:
+    track the frame range from its last frame back to its first (``init: "dataset"`` then
+    starts from the ground truth of the last frame); two_pass: track it forwards, then
+    backwards from the forward estimate of the last frame, and keep where the passes disagree
+    the pass whose joints move more smoothly (:mod:`.two_pass`).  Neither works with a motion
+    model (graph, learn, proposal), whose motions run forwards in time.
     """
 
     preset: str = DEFAULT_PRESET
@@ -115,6 +122,8 @@ class TrackOptions:
     person: int = 0
     exclude: tuple[str, ...] = ()
     people: tuple[int, ...] = ()
+    reverse: bool = False
+    two_pass: bool = False
 
     def __post_init__(self):
         # file options given as Paths (library callers) are kept as the strings the CLI gives,
@@ -143,6 +152,8 @@ class TrackSummary:
     recovered: int = 0
     #: the sampler preset the frames were tracked with
     preset: str = ""
+    #: a two-pass run's merge (:mod:`.two_pass`): frames taken from the backward pass, etc.
+    two_pass: dict | None = None
 
 
 def _atomic_json(path: Path, data: dict) -> None:
@@ -152,7 +163,8 @@ def _atomic_json(path: Path, data: dict) -> None:
 
 
 #: options added since runs were first written, with the values that give the older behaviour
-LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0, "people": [], "complete_foreground": 0}
+LEGACY_OPTIONS = {"match_features": "snippet", "score_scale": 1.0, "people": [], "complete_foreground": 0,
+                  "reverse": False, "two_pass": False}
 #: sampler settings added since they were first recorded, at the values runs before them used
 LEGACY_SAMPLER_SETTINGS = {"sigma_scale": [], "proposals": None, "recover_refine": 0, "recover_spread": 0.0}
 #: keys of the limb proposals added since they were first recorded, likewise
@@ -203,17 +215,19 @@ def _body(opts: TrackOptions, data) -> tuple[BodyModel, float]:
     return BodyModel(lengths=lengths), float(opts.scale if opts.scale is not None else scale)
 
 
-def _initial(opts: TrackOptions, data, model: BodyModel, space: PoseSpace) -> tuple[torch.Tensor, torch.Tensor, int]:
-    """(template (87,), hypotheses (K, D), refine steps for the first frame)."""
+def _initial(opts: TrackOptions, data, model: BodyModel, space: PoseSpace,
+             first: int) -> tuple[torch.Tensor, torch.Tensor, int]:
+    """(template (87,), hypotheses (K, D), refine steps for the first frame); ``first``: the
+    frame tracked first."""
     if opts.init == "dataset":
         if not isinstance(data, SceneData):
             raise InputError("--init dataset needs a synthetic scene with ground truth; give --init "
                              "default or a pose file")
-        full = data.poses[opts.start].double()
+        full = data.poses[first].double()
         return full, space.clamp(space.from_full(full[None])), 1
     if opts.init == "default":
         template = torch.zeros(model.full_dim, dtype=torch.float64)
-        return template, rough_initial_poses(model, space, data.cameras, data.foreground(opts.start), template), 3
+        return template, rough_initial_poses(model, space, data.cameras, data.foreground(first), template), 3
     seq = load_pose_sequence(opts.init)
     full = seq.poses[0].double()
     x = space.from_full(full[None])
@@ -289,7 +303,14 @@ class TrackRun:
         if opts.complete_foreground and not opts.environment:
             raise InputError("--complete-foreground needs --environment (it finds body pixels by the "
                              "appearance model's colours)")
-        template, x0, refine = _initial(opts, data, model, space)
+        if (opts.reverse or opts.two_pass) and (opts.graph or opts.learn or opts.proposal):
+            raise InputError("--two-pass cannot be combined with --graph, --learn or --proposal: their motion "
+                             "models predict forwards in time, and the second pass runs backwards")
+        if opts.reverse and opts.two_pass:
+            raise InputError("two_pass runs the backward pass itself; give it without reverse")
+        #: the frame tracked first (the last of the range when tracking backwards)
+        self.first = stop - 1 if opts.reverse else opts.start
+        template, x0, refine = _initial(opts, data, model, space, self.first)
         predictor = None
         if opts.graph or opts.learn or opts.proposal:
             from ..motion.graph import MotionGraph, load_graph
@@ -301,7 +322,7 @@ class TrackRun:
                                                                     joint_motion=opts.joint_motion))
         tracker = Tracker(data.cameras, model, space, sampler, data.fps, template, scale=scale, seed=opts.seed,
                           backend=opts.backend, predictor=predictor, score_scale=opts.score_scale,
-                          informed_scale=opts.informed_scale)
+                          informed_scale=opts.informed_scale, stream=int(opts.reverse))
         if opts.low_variance:          # the control searches every frame as informed frames are searched
             tracker.scales["uninformed"] = opts.informed_scale
         if opts.proposal:
@@ -363,7 +384,7 @@ class TrackRun:
                 _restore_predictor(out, rows[-1]["frame"], predictor, str(st["predictor"]), self.opts.learn)
                 previous, blk = self.layers(rows[-1]["frame"])      # for the no-motion test
                 # filtered as that frame was: a rough start learns its colours after its first frame
-                rough_first = self.opts.init == "default" and rows[-1]["frame"] == self.opts.start
+                rough_first = self.opts.init == "default" and rows[-1]["frame"] == self.first
                 if env is not None and not rough_first:
                     images = self.data.images(rows[-1]["frame"])
                     before = torch.tensor(rows[-2]["reduced"], dtype=torch.float64) if len(rows) > 1 else self.x0
@@ -383,7 +404,15 @@ class TrackRun:
 
     @property
     def next_frame(self) -> int:
+        """The frame :meth:`step` tracks next (frames run backwards with ``opts.reverse``)."""
+        if self.opts.reverse:
+            return self.stop - 1 - len(self.rows)
         return self.opts.start + len(self.rows)
+
+    @property
+    def total(self) -> int:
+        """The number of frames of the run's range."""
+        return self.stop - self.opts.start
 
     def layers(self, t: int):
         """Frame t's foreground and blocking layers without the other people."""
@@ -415,7 +444,7 @@ class TrackRun:
             if env.learned_at is not None:
                 fg, blk = env.layers(images, fg, blk, self.near_body(images))
                 colour = images
-        r = self.tracker.track(t, fg, blk, self.refine if t == opts.start else 1, images=colour)
+        r = self.tracker.track(t, fg, blk, self.refine if t == self.first else 1, images=colour)
         if env is not None:
             env.learn(t, r.pose, images, fg, blk)
         row = _row(r)
@@ -425,12 +454,17 @@ class TrackRun:
         self.rows.append(row)
         return r
 
-    def finish(self) -> TrackSummary:
-        """Close the run and write its exports (after its last frame)."""
-        self.file.close()
-        _close_log(self.predictor)
-        _save_graph(self.out, self.predictor, self.opts)
-        summary = _export(self.out, self.rows, self.model, self.data, self.opts, self.meta, complete=True)
+    def finish(self, rows: list[dict] | None = None, *, overlay: bool | None = None,
+               extra: dict | None = None) -> TrackSummary:
+        """Close the run and write its exports (after its last frame): of its own frames, or of
+        ``rows`` in their place (the merged passes of :mod:`.two_pass`); ``overlay`` overrides
+        ``opts.overlay``; ``extra`` joins summary.json."""
+        if not self.file.closed:
+            self.file.close()
+            _close_log(self.predictor)
+            _save_graph(self.out, self.predictor, self.opts)
+        summary = _export(self.out, self.rows if rows is None else rows, self.model, self.data, self.opts,
+                          self.meta, complete=True, overlay=overlay, extra=extra)
         summary.resumed_from = self.resumed_from
         return summary
 
@@ -452,9 +486,19 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
     if opts.people:
         raise InputError("several people are tracked together by track_people(), not track()")
     run = TrackRun(dataset, out, opts, resume)
+    follow(run, progress, "tracking" + (" forwards" if opts.two_pass else ""))
+    if not opts.two_pass:
+        return run.finish()
+    from .two_pass import backward_pass
+    return backward_pass(run, dataset, resume, progress)
+
+
+def follow(run: TrackRun, progress: bool, desc: str) -> None:
+    """Open ``run`` and track its remaining frames, with a progress bar; on Ctrl-C write the
+    finished frames' exports, say how to resume, and raise again."""
     run.open()
-    bar = tqdm(range(run.next_frame, run.stop), desc="tracking", unit="frame", disable=not progress,
-               initial=len(run.rows), total=run.stop - opts.start)
+    bar = tqdm(range(len(run.rows), run.total), desc=desc, unit="frame", disable=not progress,
+               initial=len(run.rows), total=run.total)
     try:
         for _ in bar:
             r = run.step()
@@ -464,7 +508,6 @@ def track(dataset: str | Path, out: str | Path, opts: TrackOptions = TrackOption
         print(run.interrupted())
         raise
     bar.close()
-    return run.finish()
 
 
 def track_people(dataset: str | Path, out: str | Path, opts: TrackOptions, *,
@@ -485,6 +528,8 @@ def track_people(dataset: str | Path, out: str | Path, opts: TrackOptions, *,
 
     from .environment import LiveBody, OtherPeople
     people = [int(p) for p in opts.people]
+    if opts.two_pass or opts.reverse:
+        raise InputError("--two-pass tracks one person; track the people one by one (--person, --exclude)")
     if len(people) < 2 or len(set(people)) != len(people):
         raise InputError(f"joint tracking needs two or more different people, got {people}")
     if opts.person:
@@ -532,8 +577,9 @@ def _save_graph(out: Path, predictor, opts: TrackOptions) -> None:
         predictor.graph.save(out / "motion_graph.npz")
 
 
-#: flags of the recovery search, which :attr:`TrackSummary.flagged` does not count
-RECOVERY_FLAGS = {"retried", "recovered", "proposed"}
+#: flags of the recovery search and of the pass a two-pass run kept, which
+#: :attr:`TrackSummary.flagged` does not count
+RECOVERY_FLAGS = {"retried", "recovered", "proposed", "refined", "backward"}
 
 
 def _row(r: FrameResult) -> dict:
@@ -555,10 +601,14 @@ def mode_summary(rows: list[dict]) -> dict:
 
 
 def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOptions, meta: dict,
-            complete: bool) -> TrackSummary:
-    """Write the pose files, statistics, errors and overlay of the finished frames."""
+            complete: bool, overlay: bool | None = None, extra: dict | None = None) -> TrackSummary:
+    """Write the pose files, statistics, errors and overlay (``overlay``, default
+    ``opts.overlay``) of the finished frames ``rows`` (in the order tracked; the files list
+    them by frame); ``extra`` joins summary.json."""
     if not rows:
         return TrackSummary(out, 0, 0, float("nan"), float("nan"), None, 0, preset=opts.preset)
+    secs = np.array([r["seconds"] for r in rows])                 # the first tracked frame first
+    rows = sorted(rows, key=lambda r: r["frame"])
     poses = torch.tensor([r["pose"] for r in rows], dtype=torch.float64)
     fps = data.fps
     save_pose_sequence(out / "poses.npz", PoseSequence(poses, model.lengths, fps))
@@ -573,7 +623,6 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
         for r in rows:
             f.write(f"{r['frame']},{r['evaluations']},{r['seconds']:.6f},{r['shape_error']},{r['foreground']},"
                     f"{r['relative_error']:.5f},{r.get('mode', 'uninformed')},{' '.join(r['flags'])}\n")
-    secs = np.array([r["seconds"] for r in rows])
     evals = np.array([r["evaluations"] for r in rows])
     summary = TrackSummary(out, len(rows), 0, float(np.median(secs[1:] if len(secs) > 1 else secs)),
                            float(evals.mean()), None, sum(1 for r in rows if set(r["flags"]) - RECOVERY_FLAGS),
@@ -590,14 +639,14 @@ def _export(out: Path, rows: list[dict], model: BodyModel, data, opts: TrackOpti
         summary.errors = summarise(err).as_dict()
         plot_errors(out / "errors.png", {opts.preset: (mean, mx)},
                     fps=fps, first=frames[0], title=f"{opts.preset}: joint errors against ground truth")
-    if opts.overlay:
+    if opts.overlay if overlay is None else overlay:
         _overlay(out / "overlay.mp4", rows, model, data, meta)
     _atomic_json(out / "summary.json", {"frames": len(rows), "seconds_per_frame_median": summary.seconds_per_frame,
                                         "evaluations_per_frame": summary.evaluations_per_frame,
                                         "seconds_per_frame_mean": float(secs.mean()),
                                         "flagged_frames": summary.flagged, "retried_frames": summary.retried,
                                         "recovered_frames": summary.recovered, "modes": summary.modes,
-                                        "joint_errors_mm": summary.errors})
+                                        "joint_errors_mm": summary.errors, **(extra or {})})
     _atomic_json(out / "track.json", {**meta, "complete": complete and len(rows) == meta["frames"][1] - meta["frames"][0]})
     return summary
 

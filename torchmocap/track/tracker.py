@@ -104,9 +104,10 @@ class FrameScore:
         self.evaluations += int(n)
 
 
-def frame_generator(seed: int, frame: int) -> torch.Generator:
-    """The random generator of one frame (independent of how the run was split up)."""
-    return torch.Generator().manual_seed(int(seed) * 1_000_003 + int(frame))
+def frame_generator(seed: int, frame: int, stream: int = 0) -> torch.Generator:
+    """The random generator of one frame (independent of how the run was split up); ``stream``
+    1 gives the backward pass of a two-pass run numbers of its own."""
+    return torch.Generator().manual_seed(int(stream) * 2**62 + int(seed) * 1_000_003 + int(frame))
 
 
 class Tracker:
@@ -121,7 +122,8 @@ class Tracker:
             factors).
         template: ``(87,)`` full pose supplying the inactive parameters.
         scale: outer-shape scale of the tracking body.
-        seed: random seed; backend: rasteriser backend.
+        seed: random seed; backend: rasteriser backend; stream: the random stream
+            (:func:`frame_generator`; 1 for the backward pass of a two-pass run).
         predictor: a :class:`~torchmocap.motion.predict.MotionPredictor` for informed
             prediction (thesis Alg 6.1): frames without motion run the sampler with a sixth of
             its particles and variance, frames whose motion the graph knows start from its
@@ -137,11 +139,12 @@ class Tracker:
 
     def __init__(self, cameras: list[Camera], model: BodyModel, space: PoseSpace, sampler: SamplerConfig,
                  fps: float, template: torch.Tensor, *, scale: float = 1.0, seed: int = 0,
-                 backend: str = "numba", predictor=None, score_scale: float = 1.0, informed_scale: float = 1.0):
+                 backend: str = "numba", predictor=None, score_scale: float = 1.0, informed_scale: float = 1.0,
+                 stream: int = 0):
         self.model = model
         self.space = space
         self.template = template.detach().double().clone()
-        self.seed = int(seed)
+        self.seed, self.stream = int(seed), int(stream)
         ell = OuterShape(model.tables).primitives(model.lengths, scale)
         self.renderer = SilhouetteRenderer(cameras, ell, backend=backend)
         self.fk = FastKinematics(model, space, self.template)
@@ -240,7 +243,7 @@ class Tracker:
         if n_fg == 0:
             flags = ["empty"]
         else:
-            gen = frame_generator(self.seed, frame)
+            gen = frame_generator(self.seed, frame, self.stream)
             colour = self.colour if images is not None else None
             if colour is not None:
                 colour.prepare(images, blocking)
