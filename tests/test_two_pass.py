@@ -13,7 +13,7 @@ from torchmocap.sim.motion import Motion, builtin_motion
 from torchmocap.sim.scene import SceneOptions, write_scene
 from torchmocap.track.run import TrackOptions, track
 from torchmocap.track.tracker import Tracker
-from torchmocap.track.two_pass import choose_backward, disagreements, merge_rows, roughness
+from torchmocap.track.two_pass import disagreements, merge_rows, roughness, smoothest_path
 
 
 @pytest.fixture(scope="module")
@@ -50,19 +50,36 @@ def test_disagreements_are_widened_joined_and_clipped():
     assert disagreements(a, b, threshold=0.1) == []
 
 
-def test_the_merge_keeps_the_pass_that_moves_smoothly():
+def test_the_smoothest_path_is_that_of_an_exhaustive_search():
+    """Against the obvious reference: every one of the K^T paths scored."""
+    import itertools
+    rng = np.random.default_rng(3)
+    for k, n in ((2, 7), (3, 5), (2, 3)):
+        tracks = _walk(n)[None] + rng.normal(0, 0.05, (k, n, 3, 3))
+        cost = {p: roughness(tracks[list(p), np.arange(n)]).sum() for p in itertools.product(range(k), repeat=n)}
+        path = smoothest_path(tracks)
+        assert np.isclose(cost[tuple(path)], min(cost.values()))
+        allowed = rng.random((k, n)) < 0.5
+        allowed[0] = True
+        path = smoothest_path(tracks, allowed)
+        assert allowed[path, np.arange(n)].all()
+        assert np.isclose(cost[tuple(path)], min(c for p, c in cost.items() if allowed[list(p), np.arange(n)].all()))
+    assert smoothest_path(np.stack([_walk(9)] * 2)).tolist() == [0] * 9          # a tie keeps the forward pass
+    assert smoothest_path(np.stack([_walk(2)] * 2)).tolist() == [0, 0]
+
+
+def test_the_merge_leaves_a_pass_where_it_jumps():
     truth = _walk(20)
     lost = truth.copy()
     lost[8:11, 1] += [0, 0.25, 0]               # a limb off for three frames, jumping in and out
-    assert not choose_backward(truth, lost).any()
-    take = choose_backward(lost, truth)
-    assert take.tolist() == [7 <= t < 12 for t in range(20)]           # the stretch widened by a frame
+    assert smoothest_path(np.stack([truth, lost])).tolist() == [0] * 20
+    assert smoothest_path(np.stack([lost, truth])).tolist() == [int(8 <= t < 11) for t in range(20)]
     drift = truth.copy()
     drift[8:, 1] += 0.02 * np.arange(12)[:, None] * np.array([0, 1.0, 0])   # off from frame 11, smoothly
     jumpy = truth.copy()
     jumpy[13:16, 0] += [0.25, 0, 0]
-    assert not choose_backward(drift, jumpy).any()
-    assert choose_backward(jumpy, drift).tolist() == [t >= 10 for t in range(20)]
+    path = smoothest_path(np.stack([jumpy, drift]))
+    assert path[13:16].tolist() == [1, 1, 1] and path[:8].tolist() == [0] * 8
 
 
 def test_merged_rows_take_both_passes_cost_and_flag_the_backward_frames():

@@ -6,9 +6,13 @@ making up for it), mostly does so for a burst of a few frames, and the pass in t
 direction, which enters the burst from its other side, often does not.  The shape error does
 not tell the two apart: a forearm lost in front of the torso can fit three silhouettes better
 than a pose a few centimetres off everywhere.  But a lost limb jumps into the wrong pose and out
-of it again, so in every stretch where the passes' joints lie more than ``threshold`` apart the
-merge keeps the pass whose joints move more smoothly there (the smaller sum of the largest joint
-acceleration per frame, :func:`roughness`).
+of it again.  So the merged track is the path through the two passes whose joints move most
+smoothly: the least sum over its frames of the largest joint acceleration
+(:func:`smoothest_path`), free to switch from one pass to the other at any frame of the
+stretches where they disagree (joints over ``THRESHOLD`` apart, widened by ``PAD`` frames;
+:func:`disagreements`) and keeping the forward pass elsewhere, where the two differ by little
+more than their noise.  Where one pass jumps and the other does not, the path stays with the
+smooth one.
 
 Result folder ``OUT``: as a one-pass run, except that its frames.jsonl and state.npz are the
 forward pass's, and its exports (poses, BVH, CSV, stats.csv, errors, summary.json, overlay) are
@@ -66,19 +70,34 @@ def disagreements(a: np.ndarray, b: np.ndarray, threshold: float = THRESHOLD, pa
     return stretches
 
 
-def choose_backward(forward: np.ndarray, backward: np.ndarray, threshold: float = THRESHOLD,
-                    pad: int = PAD) -> np.ndarray:
-    """``(T,)`` bool: the frames whose estimate the merge takes from the backward pass, given both
-    passes' joint positions ``(T, J, 3)`` in frame order.  In each stretch of
-    :func:`disagreements` it takes the pass of the smaller summed :func:`roughness` over the
-    stretch and one frame either side (the forward pass on a tie)."""
-    take = np.zeros(len(forward), bool)
-    rf, rb = roughness(forward), roughness(backward)
-    for t, u in disagreements(forward, backward, threshold, pad):
-        lo, hi = max(t - 1, 0), min(u + 1, len(forward))
-        if rb[lo:hi].sum() < rf[lo:hi].sum():
-            take[t:u] = True
-    return take
+def smoothest_path(tracks: np.ndarray, allowed: np.ndarray | None = None) -> np.ndarray:
+    """``(T,)`` int: which of K tracks each frame takes, given their joint positions ``tracks
+    (K, T, J, 3)`` in frame order: of all K^T paths that may switch track at any frame, the one
+    whose own joint positions have the least summed :func:`roughness` (the largest joint
+    acceleration per frame).  Dynamic programming over the pairs of consecutive choices (the
+    acceleration at frame t depends on the choices at t - 1, t and t + 1): O(T K^3 J).  Ties go
+    to the lower index (the forward pass).  ``allowed (K, T)`` bool: the choices a path may make
+    (default all; track 0 must be allowed everywhere)."""
+    tracks = np.asarray(tracks, dtype=float)
+    k, n = tracks.shape[:2]
+    if n < 3:
+        return np.zeros(n, int)
+    barred = np.zeros((k, n)) if allowed is None else np.where(allowed, 0.0, np.inf)
+    cost = barred[:, 0, None] + barred[None, :, 1]   # [choice at t - 1, choice at t], from t = 1
+    back = []
+    for t in range(1, n - 1):
+        # acc[a, b, c]: the largest joint acceleration at t with choices a, b, c at t - 1, t, t + 1
+        d = (tracks[None, None, :, t + 1] - 2 * tracks[None, :, None, t] + tracks[:, None, None, t - 1])
+        total = cost[:, :, None] + np.linalg.norm(d, axis=-1).max(-1) + barred[None, None, :, t + 1]
+        arg = total.argmin(0)                     # the best choice at t - 1 for each (b, c)
+        cost = np.take_along_axis(total, arg[None], 0)[0]
+        back.append(arg)
+    b, c = np.unravel_index(int(cost.argmin()), cost.shape)
+    path = [c, b]
+    for arg in reversed(back):
+        b, c = arg[b, c], b
+        path.append(b)
+    return np.array(path[::-1], int)
 
 
 def merge_rows(forward: list[dict], backward: list[dict], take: np.ndarray) -> list[dict]:
@@ -120,7 +139,11 @@ def backward_pass(forward: TrackRun, dataset: str | Path, resume: bool, progress
         return fk(x).translations.numpy()
 
     jf, jb = joints(forward.rows), joints(back.rows)
-    take, stretches = choose_backward(jf, jb), disagreements(jf, jb)
+    stretches = disagreements(jf, jb)
+    apart = np.zeros(len(jf), bool)
+    for t, u in stretches:
+        apart[t:u] = True
+    take = smoothest_path(np.stack([jf, jb]), np.stack([np.ones_like(apart), apart])) == 1
     info = {"finished": True, "backward_frames": int(take.sum()), "disagreeing_stretches": len(stretches),
             "disagreeing_frames": int(sum(u - t for t, u in stretches)), "threshold_m": THRESHOLD,
             "backward_folder": "backward"}
