@@ -85,7 +85,7 @@ class TrackOptions:
     track the frame range from its last frame back to its first (``init: "dataset"`` then
     starts from the ground truth of the last frame); two_pass: track it forwards, then
     backwards from the forward estimate of the last frame, and keep where the passes disagree
-    the pass whose joints move more smoothly (:mod:`.two_pass`).  Neither works with a motion
+    the smoothest path through both (:mod:`.two_pass`).  Neither works with a motion
     model (graph, learn, proposal), whose motions run forwards in time.
     """
 
