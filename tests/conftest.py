@@ -42,3 +42,24 @@ def random_reduced(space: PoseSpace, n: int, seed: int = 0, dtype=torch.float64)
     lo = torch.where(torch.isinf(space.lower), -1.0, space.lower).to(dtype)
     hi = torch.where(torch.isinf(space.upper), 1.0, space.upper).to(dtype)
     return lo + (hi - lo) * u
+
+
+def interrupted_run(monkeypatch, scene, out, opts, at_call: int, run=None) -> None:
+    """Run ``track`` (or ``run``) with Ctrl-C arriving at the ``at_call``-th frame (the
+    ``at_call``-th call of :meth:`Tracker.track`)."""
+    from torchmocap.track.run import track
+    from torchmocap.track.tracker import Tracker
+    run = track if run is None else run
+    calls = {"n": 0}
+    original = Tracker.track
+
+    def crash(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == at_call:
+            raise KeyboardInterrupt
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(Tracker, "track", crash)
+    with pytest.raises(KeyboardInterrupt):
+        run(scene, out, opts, progress=False)
+    monkeypatch.setattr(Tracker, "track", original)

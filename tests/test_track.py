@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import interrupted_run
 from torchmocap.body import BodyModel, PoseSpace, load_dof_set
 from torchmocap.errors import FormatError, InputError
 from torchmocap.io.masks import open_dataset
@@ -657,28 +658,11 @@ def test_adaptive_sets_on_a_dof_set_with_parameters_of_sigma_0(scene, model, spa
     assert torch.equal(out.x[:, still], start.x[:1, still].expand(len(out), -1))
 
 
-def _interrupted_run(monkeypatch, scene, out, opts, at_call: int, run=track) -> None:
-    """Run ``track`` (or ``run``) with Ctrl-C arriving at the ``at_call``-th frame."""
-    calls = {"n": 0}
-    original = Tracker.track
-
-    def crash(self, *a, **k):
-        calls["n"] += 1
-        if calls["n"] == at_call:
-            raise KeyboardInterrupt
-        return original(self, *a, **k)
-
-    monkeypatch.setattr(Tracker, "track", crash)
-    with pytest.raises(KeyboardInterrupt):
-        run(scene, out, opts, progress=False)
-    monkeypatch.setattr(Tracker, "track", original)
-
-
 def test_resume_gives_the_uninterrupted_result(scene, tmp_path, monkeypatch):
     opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=8)
     full = track(scene, tmp_path / "full", opts, progress=False)
     assert full.frames == 8
-    _interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=5)
+    interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=5)
     kept = (tmp_path / "cut" / "frames.jsonl").read_text().splitlines()
     assert len(kept) == 4
     assert json.loads((tmp_path / "cut" / "track.json").read_text())["complete"] is False
@@ -707,7 +691,7 @@ def test_resume_with_recovery_restores_the_fit_history(scene, tmp_path, monkeypa
     retried = [r["frame"] for r in rows if "retried" in r["flags"]]
     assert full.retried == len(retried) and full.flagged == 0
     assert 3 in retried and len(retried) < 9     # the first frame after the cut is one, not every frame
-    _interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=4)
+    interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=4)
     track(scene, tmp_path / "cut", opts, resume=True, progress=False)
     assert np.array_equal(np.load(tmp_path / "full" / "poses.npz")["poses"],
                           np.load(tmp_path / "cut" / "poses.npz")["poses"])
@@ -716,7 +700,7 @@ def test_resume_with_recovery_restores_the_fit_history(scene, tmp_path, monkeypa
 def test_resume_after_a_rough_start_skips_the_heading_search(scene, tmp_path, monkeypatch):
     opts = TrackOptions(init="default", preset="bihs_fast", particles_scale=0.3, stop=3)
     full = np.load(track(scene, tmp_path / "full", opts, progress=False).out / "poses.npz")["poses"]
-    _interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=3)
+    interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=3)
     track(scene, tmp_path / "cut", opts, resume=True, progress=False)
     assert np.array_equal(full, np.load(tmp_path / "cut" / "poses.npz")["poses"])
 
@@ -945,7 +929,7 @@ def test_informed_runs_resume_exactly(model, tmp_path, monkeypatch):
     track(sc, tmp_path / "full", learn, progress=False)
     logged = (tmp_path / "full" / "graph_log.jsonl").read_text().splitlines()
     assert 5 < len(logged) <= 14 and json.loads(logged[0])["at"] >= 50
-    _interrupted_run(monkeypatch, sc, tmp_path / "cut", learn, at_call=58)
+    interrupted_run(monkeypatch, sc, tmp_path / "cut", learn, at_call=58)
     with open(tmp_path / "cut" / "graph_log.jsonl", "a") as f:
         f.write('{"at": 57, "pending": {"fra')                  # torn by the crash
     track(sc, tmp_path / "cut", learn, resume=True, progress=False)
@@ -956,7 +940,7 @@ def test_informed_runs_resume_exactly(model, tmp_path, monkeypatch):
     assert len(load_graph(tmp_path / "cut" / "motion_graph.npz")) > 0
     informed = TrackOptions(preset="bihs_fast", particles_scale=0.3, graph=str(tmp_path / "full" / "motion_graph.npz"))
     track(sc, tmp_path / "inf", informed, progress=False)
-    _interrupted_run(monkeypatch, sc, tmp_path / "inf_cut", informed, at_call=40)
+    interrupted_run(monkeypatch, sc, tmp_path / "inf_cut", informed, at_call=40)
     track(sc, tmp_path / "inf_cut", informed, resume=True, progress=False)
     a, b = (np.load(tmp_path / d / "poses.npz")["poses"] for d in ("inf", "inf_cut"))
     assert np.array_equal(a, b)
@@ -974,7 +958,7 @@ def test_neural_proposals_inform_frames_and_resume(scene, tmp_path, monkeypatch)
     rows = [json.loads(line) for line in (tmp_path / "full" / "frames.jsonl").read_text().splitlines()]
     assert rows[0]["mode"] == "uninformed" and all(r["mode"] == "informed" for r in rows[2:])
     assert full.errors["mean"] < 40
-    _interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=6)
+    interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=6)
     track(scene, tmp_path / "cut", opts, resume=True, progress=False)
     a, b = (np.load(tmp_path / d / "poses.npz")["poses"] for d in ("full", "cut"))
     assert np.array_equal(a, b)
@@ -1054,7 +1038,7 @@ def test_track_people_together_each_without_the_others_and_resume(model, tmp_pat
             assert rows[p][t]["foreground"] == kept < sum(int(f.sum()) for f in fg)
     assert in_front > 0
     # Ctrl-C in person 1's third frame: person 0 has finished it, person 1 has not
-    _interrupted_run(monkeypatch, sc, tmp_path / "cut", opts, at_call=6, run=track_people)
+    interrupted_run(monkeypatch, sc, tmp_path / "cut", opts, at_call=6, run=track_people)
     assert [len((tmp_path / "cut" / f"person{p}" / "frames.jsonl").read_text().splitlines()) for p in (0, 1)] == [3, 2]
     again = track_people(sc, tmp_path / "cut", opts, resume=True, progress=False)
     assert again[0].resumed_from == 3 and again[1].resumed_from == 2

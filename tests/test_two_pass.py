@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
+from conftest import interrupted_run
 from torchmocap.body import BodyModel
 from torchmocap.errors import InputError
 from torchmocap.sim.motion import Motion, builtin_motion
 from torchmocap.sim.scene import SceneOptions, write_scene
 from torchmocap.track.run import TrackOptions, track
-from torchmocap.track.tracker import Tracker
 from torchmocap.track.two_pass import disagreements, merge_rows, roughness, smoothest_path
 
 
@@ -108,22 +108,6 @@ def test_a_reverse_run_tracks_from_the_last_frame_back(scene, tmp_path):
     assert len(np.load(tmp_path / "r" / "poses.npz")["poses"]) == 5
 
 
-def _interrupted(monkeypatch, scene, out, opts, at_call: int) -> None:
-    calls = {"n": 0}
-    original = Tracker.track
-
-    def crash(self, *a, **k):
-        calls["n"] += 1
-        if calls["n"] == at_call:
-            raise KeyboardInterrupt
-        return original(self, *a, **k)
-
-    monkeypatch.setattr(Tracker, "track", crash)
-    with pytest.raises(KeyboardInterrupt):
-        track(scene, out, opts, progress=False)
-    monkeypatch.setattr(Tracker, "track", original)
-
-
 def test_a_two_pass_run_writes_both_passes_and_resumes_exactly(scene, tmp_path, monkeypatch):
     opts = TrackOptions(preset="bihs_fast", particles_scale=0.3, stop=6, two_pass=True)
     full = track(scene, tmp_path / "full", opts, progress=False)
@@ -140,7 +124,7 @@ def test_a_two_pass_run_writes_both_passes_and_resumes_exactly(scene, tmp_path, 
     assert int(stats[0].split(",")[1]) == one["evaluations"] + back[-1]["evaluations"]
     assert full.flagged == 0                                    # the pass a frame came from is no flag
 
-    _interrupted(monkeypatch, scene, tmp_path / "cut", opts, at_call=9)          # in the backward pass
+    interrupted_run(monkeypatch, scene, tmp_path / "cut", opts, at_call=9)          # in the backward pass
     cut = tmp_path / "cut"
     assert json.loads((cut / "summary.json").read_text())["two_pass"] == {"finished": False}
     assert len((cut / "backward" / "frames.jsonl").read_text().splitlines()) == 2
