@@ -343,10 +343,12 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--two-pass", action="store_true",
                    help="offline tracking in two passes: track the frames forwards, then backwards from the "
                    "forward estimate of the last frame (into OUT/backward/), and where the passes disagree "
-                   "(joints over 50 mm apart) keep the pass whose joints move more smoothly; the exports are "
-                   "the merged track's, frames from the backward pass flagged 'backward' in stats.csv.  Twice "
-                   "the time; a limb lost for a few frames in one direction is often kept in the other "
-                   "(the CMU kicks: see the README).  Not with --graph, --learn, --proposal or --people")
+                   "(joints over 50 mm apart) keep the smoothest path through both (the least summed joint "
+                   "acceleration); the exports are the merged track's, frames from the backward pass flagged "
+                   "'backward' in stats.csv.  1.5-2 times the time; a limb lost for a few frames in one "
+                   "direction is often kept in the other (the CMU kicks: 29 frames over 100 mm instead of 77, "
+                   "see the README), but on real footage it did worse.  Not with --graph, --learn, --proposal "
+                   "or --people")
     t.add_argument("--resume", action="store_true", help="continue an interrupted run in OUT")
     t.add_argument("--backend", choices=["numba", "torch"], default="numba",
                    help="rasteriser: fast CPU kernel or the torch reference (default: %(default)s)")
