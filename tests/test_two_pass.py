@@ -13,7 +13,7 @@ from torchmocap.errors import InputError
 from torchmocap.sim.motion import Motion, builtin_motion
 from torchmocap.sim.scene import SceneOptions, write_scene
 from torchmocap.track.run import TrackOptions, track
-from torchmocap.track.two_pass import disagreements, merge_rows, roughness, smoothest_path
+from torchmocap.track.two_pass import disagreements, merge_rows, smoothest_path
 
 
 @pytest.fixture(scope="module")
@@ -30,6 +30,16 @@ def _walk(frames: int = 20) -> np.ndarray:
     """``(T, 3, 3)`` three joints moving at constant velocity (no acceleration)."""
     t = np.arange(frames, dtype=float)[:, None, None]
     return np.array([[0.0, 0, 1], [0.2, 0, 1], [0, 0, 0.5]])[None] + 0.03 * t * np.array([1.0, 0.5, 0])
+
+
+def roughness(joints: np.ndarray) -> np.ndarray:
+    """The reference cost of a path, frame by frame: ``(T,)`` the largest joint acceleration
+    ``|j(t+1) - 2 j(t) + j(t-1)|`` of ``joints (T, J, 3)``, 0 at the first and last frame."""
+    out = np.zeros(len(joints))
+    for t in range(1, len(joints) - 1):
+        out[t] = max(np.linalg.norm(joints[t + 1, j] - 2 * joints[t, j] + joints[t - 1, j])
+                     for j in range(joints.shape[1]))
+    return out
 
 
 def test_roughness_is_the_largest_joint_acceleration():

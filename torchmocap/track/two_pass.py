@@ -39,15 +39,6 @@ THRESHOLD = 0.05
 PAD = 1
 
 
-def roughness(joints: np.ndarray) -> np.ndarray:
-    """``(T,)`` the largest joint acceleration ``|j(t+1) - 2 j(t) + j(t-1)|`` (m per frame^2)
-    of joint positions ``joints (T, J, 3)``; 0 at the first and last frame."""
-    out = np.zeros(len(joints))
-    if len(joints) > 2:
-        out[1:-1] = np.linalg.norm(joints[2:] - 2 * joints[1:-1] + joints[:-2], axis=-1).max(-1)
-    return out
-
-
 def disagreements(a: np.ndarray, b: np.ndarray, threshold: float = THRESHOLD, pad: int = PAD) -> list[tuple[int, int]]:
     """The stretches ``[t, u)`` of frames where joint positions ``a`` and ``b (T, J, 3)`` lie
     more than ``threshold`` apart (the largest joint distance), each widened by ``pad`` frames
@@ -73,8 +64,8 @@ def disagreements(a: np.ndarray, b: np.ndarray, threshold: float = THRESHOLD, pa
 def smoothest_path(tracks: np.ndarray, allowed: np.ndarray | None = None) -> np.ndarray:
     """``(T,)`` int: which of K tracks each frame takes, given their joint positions ``tracks
     (K, T, J, 3)`` in frame order: of all K^T paths that may switch track at any frame, the one
-    whose own joint positions have the least summed :func:`roughness` (the largest joint
-    acceleration per frame).  Dynamic programming over the pairs of consecutive choices (the
+    whose own joint positions have the least sum over frames of the largest joint acceleration
+    ``|j(t+1) - 2 j(t) + j(t-1)|`` (m per frame^2; none at the first and last frame).  Dynamic programming over the pairs of consecutive choices (the
     acceleration at frame t depends on the choices at t - 1, t and t + 1): O(T K^3 J).  Ties go
     to the lower index (the forward pass).  ``allowed (K, T)`` bool: the choices a path may make
     (default all; track 0 must be allowed everywhere)."""
